@@ -1,0 +1,254 @@
+"""Fast engine: event-driven and exact, in displacement units (MODEL.md, "Facts").
+
+Every spring not yet reset receives the same displacement, so with ``U`` the
+cumulative compression and ``R_n`` its value at spring n's last reset, spring n
+has compression ``x_n = U - R_n`` and force ``f0*j + k0*j*x_n``; it fails once
+``U >= P_n = R_n + theta_n`` with ``theta_n = (g_n - f0*j)/(k0*j)``.  The engine
+
+* keeps the ``P_n`` in a min-heap and jumps over quiet steps in closed form
+  (``F`` rises by ``k_t*dU`` per step in between);
+* runs each step's cascade one failure at a time in threshold order, which
+  reaches the same fixed point as the paper's parallel sweeps:
+  ``D = sum_B k_n x_n / (K + k_t - k_B)`` (``k_t - k_B`` kept as an exact
+  integer depth sum, so ``K << k_t`` loses no precision);
+* handles a system-spanning avalanche in bulk, O(N) with a heap rebuild;
+* subtracts a common offset from ``U`` and every ``R_n`` (free after a spanning
+  avalanche, O(N) otherwise) so that float64 resolution does not decay.
+
+Loading position is kept as ``U = U_anchor + m*dU`` with an integer count ``m``
+of loading steps since the last event, so that splitting a run into several
+calls does not change a single bit of the trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .heap import heap_pop, heap_push, heapify
+from .kernels_common import add_avalanche, add_force_steps, write_record
+from .rng import counter_uniform
+
+# Slots of the float state vector.
+F_U_ANCHOR = 0  #: U at the last event (cells)
+F_FORCE_ANCHOR = 1  #: drag force at the last event
+F_P_MAX = 2  #: largest failure position in the heap
+F_DU = 3  #: compression per step that ``m`` counts in
+FSTATE_LEN = 4
+# Slots of the integer state vector.
+I_STEP = 0  #: global step count
+I_HEAP_SIZE = 1
+I_LOAD_STEPS = 2  #: loading steps m since the anchor
+ISTATE_LEN = 3
+
+
+@njit(cache=True)
+def fast_init(R, theta, rcount, heap_key, heap_idx, fstate, istate, key, theta_lo, theta_span, F0):
+    """All springs relaxed (``x = 0``) with thresholds from draw r = 0."""
+    n_springs = R.shape[0]
+    p_max = -np.inf
+    for n in range(n_springs):
+        R[n] = 0.0
+        rcount[n] = 0
+        theta[n] = theta_lo + theta_span * counter_uniform(key, n, 0)
+        heap_key[n] = theta[n]
+        heap_idx[n] = n
+        if theta[n] > p_max:
+            p_max = theta[n]
+    heapify(heap_key, heap_idx, n_springs)
+    fstate[F_U_ANCHOR] = 0.0
+    fstate[F_FORCE_ANCHOR] = F0
+    fstate[F_P_MAX] = p_max
+    fstate[F_DU] = 0.0
+    istate[I_STEP] = 0
+    istate[I_HEAP_SIZE] = n_springs
+    istate[I_LOAD_STEPS] = 0
+
+
+@njit(cache=True)
+def fast_force_exact(R, jdepth, U, k0, F0):
+    """``F = F0 + sum_n k0*j_n*(U - R_n)`` from scratch."""
+    total = 0.0
+    for n in range(R.shape[0]):
+        total += jdepth[n] * (U - R[n])
+    return F0 + k0 * total
+
+
+@njit(cache=True)
+def _rebase(R, heap_key, size, offset):
+    for n in range(R.shape[0]):
+        R[n] -= offset
+    for h in range(size):
+        heap_key[h] -= offset
+
+
+@njit(cache=True)
+def _bulk_reset(R, theta, rcount, heap_key, heap_idx, key, theta_lo, theta_span):
+    """Reset every spring at ``U = 0`` (the offset is dropped); returns the new ``P_max``."""
+    n_springs = R.shape[0]
+    p_max = -np.inf
+    for n in range(n_springs):
+        R[n] = 0.0
+        rcount[n] += 1
+        t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
+        theta[n] = t
+        heap_key[n] = t
+        heap_idx[n] = n
+        if t > p_max:
+            p_max = t
+    heapify(heap_key, heap_idx, n_springs)
+    return p_max
+
+
+@njit(cache=True)
+def fast_cascade(U, R, theta, rcount, jdepth, heap_key, heap_idx, size, failed, p_max,
+                 key, k0, K, theta_lo, theta_span, depth_sum):
+    """Relax a loaded state at compression ``U``; at least the heap top must fail.
+
+    Returns ``(n_reset, slip, depth, heap_size, p_max, spanning)``.  After a
+    spanning avalanche the offset is reset: all ``R_n = 0`` and the caller must
+    take ``U = 0``.
+    """
+    n_springs = R.shape[0]
+    depth = jdepth[heap_idx[0]]
+    released = 0.0  # sum_B j_n x_n (times k0 gives the released force)
+    unreset_depth_sum = depth_sum
+    slip = 0.0
+    n_failed = 0
+    spanning = False
+    while size > 0:
+        reach = U + slip
+        if reach >= p_max:  # every remaining spring fails: finish in bulk
+            spanning = True
+            break
+        if heap_key[0] > reach:
+            break
+        n = heap_idx[0]
+        size = heap_pop(heap_key, heap_idx, size)
+        j = jdepth[n]
+        released += j * (U - R[n])
+        unreset_depth_sum -= j
+        slip = k0 * released / (K + k0 * unreset_depth_sum)
+        failed[n_failed] = n
+        n_failed += 1
+    if spanning or size == 0:
+        for h in range(size):
+            n = heap_idx[h]
+            released += jdepth[n] * (U - R[n])
+        slip = k0 * released / K
+        p_max = _bulk_reset(R, theta, rcount, heap_key, heap_idx, key, theta_lo, theta_span)
+        return n_springs, slip, depth, n_springs, p_max, True
+    end = U + slip
+    for b in range(n_failed):
+        n = failed[b]
+        R[n] = end
+        rcount[n] += 1
+        t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
+        theta[n] = t
+        p = end + t
+        size = heap_push(heap_key, heap_idx, size, p, n)
+        if p > p_max:
+            p_max = p
+    return n_failed, slip, depth, size, p_max, False
+
+
+@njit(cache=True)
+def _first_failure(u_anchor, load_steps, dU, target, limit):
+    """Smallest ``m >= 1`` with ``u_anchor + (load_steps+m)*dU >= target``, or ``limit+1``."""
+    if dU <= 0.0:
+        return limit + 1
+    mf = (target - u_anchor) / dU - load_steps
+    if not mf <= limit + 1.0:  # also catches inf and nan
+        return limit + 1
+    m = max(1, np.int64(math.ceil(mf)))
+    while m <= limit and u_anchor + (load_steps + m) * dU < target:
+        m += 1
+    while m > 1 and u_anchor + (load_steps + m - 1) * dU >= target:
+        m -= 1
+    return m
+
+
+@njit(cache=True)
+def fast_run(R, theta, rcount, jdepth, heap_key, heap_idx, failed, fstate, istate, key,
+             k0, K, dU, theta_lo, theta_span, depth_sum, F0, rebase_at,
+             n_steps, force_every, force_origin, force_out, record,
+             rec_step, rec_size, rec_slip, rec_depth, stats):
+    """Advance up to ``n_steps`` steps at compression ``dU`` per step.
+
+    Stops early (before a failure step) if ``record`` and the record buffers
+    are full.  Force samples go to ``force_out[step//force_every - force_origin - 1]``
+    for global steps that are multiples of ``force_every`` (none if 0).
+    Returns ``(steps_done, records_written)``.
+    """
+    n_springs = R.shape[0]
+    cap = rec_step.shape[0]
+    k_t = k0 * depth_sum
+    # Fold pending loading into the anchor when the step size changes.
+    if dU != fstate[F_DU]:
+        m_old = istate[I_LOAD_STEPS]
+        fstate[F_U_ANCHOR] += m_old * fstate[F_DU]
+        fstate[F_FORCE_ANCHOR] += m_old * (k_t * fstate[F_DU])
+        istate[I_LOAD_STEPS] = 0
+        fstate[F_DU] = dU
+    rise = k_t * dU
+    u_anchor = fstate[F_U_ANCHOR]
+    f_anchor = fstate[F_FORCE_ANCHOR]
+    p_max = fstate[F_P_MAX]
+    step = istate[I_STEP]
+    size = istate[I_HEAP_SIZE]
+    m_load = istate[I_LOAD_STEPS]
+    end = step + n_steps
+    n_rec = 0
+    while step < end:
+        remaining = end - step
+        m = _first_failure(u_anchor, m_load, dU, heap_key[0], remaining)
+        if m <= remaining and record and n_rec == cap:
+            break
+        quiet = min(m - 1, remaining)
+        if quiet > 0:
+            f_next = f_anchor + (m_load + 1) * rise
+            add_force_steps(stats, f_next, rise, quiet)
+            if force_every > 0:
+                first = (step // force_every + 1) * force_every
+                for s in range(first, step + quiet + 1, force_every):
+                    force_out[s // force_every - force_origin - 1] = f_anchor + (m_load + s - step) * rise
+            step += quiet
+            m_load += quiet
+        if m > remaining:
+            break
+        # The failure step: load once more, then relax.
+        step += 1
+        m_load += 1
+        U = u_anchor + m_load * dU
+        force_loaded = f_anchor + m_load * rise
+        n_reset, slip, depth, size, p_max, spanning = fast_cascade(
+            U, R, theta, rcount, jdepth, heap_key, heap_idx, size, failed, p_max,
+            key, k0, K, theta_lo, theta_span, depth_sum)
+        m_load = 0
+        if spanning:
+            u_anchor = 0.0
+            f_anchor = F0
+        else:
+            u_anchor = U + slip
+            f_anchor = force_loaded - K * slip
+            if u_anchor > rebase_at:
+                _rebase(R, heap_key, size, u_anchor)
+                p_max -= u_anchor
+                u_anchor = 0.0
+                f_anchor = fast_force_exact(R, jdepth, 0.0, k0, F0)
+        add_avalanche(stats, n_reset, slip, K, n_springs)
+        add_force_steps(stats, f_anchor, 0.0, 1)
+        if record:
+            write_record(rec_step, rec_size, rec_slip, rec_depth, n_rec, step, n_reset, slip, depth)
+            n_rec += 1
+        if force_every > 0 and step % force_every == 0:
+            force_out[step // force_every - force_origin - 1] = f_anchor
+    fstate[F_U_ANCHOR] = u_anchor
+    fstate[F_FORCE_ANCHOR] = f_anchor
+    fstate[F_P_MAX] = p_max
+    istate[I_STEP] = step
+    istate[I_HEAP_SIZE] = size
+    istate[I_LOAD_STEPS] = m_load
+    return n_steps - (end - step), n_rec

@@ -1,0 +1,76 @@
+"""Binary min-heap over (key, index) pairs, stored in two parallel arrays.
+
+Ties on ``key`` are broken by the smaller ``index``, so the order of failures
+(and hence everything that depends on it) is fully deterministic.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _before(key_a, idx_a, key_b, idx_b):
+    return key_a < key_b or (key_a == key_b and idx_a < idx_b)
+
+
+@njit(cache=True)
+def heap_push(keys, idx, size, key, index):
+    """Insert ``(key, index)``; returns the new size."""
+    pos = size
+    while pos > 0:
+        parent = (pos - 1) >> 1
+        if _before(key, index, keys[parent], idx[parent]):
+            keys[pos] = keys[parent]
+            idx[pos] = idx[parent]
+            pos = parent
+        else:
+            break
+    keys[pos] = key
+    idx[pos] = index
+    return size + 1
+
+
+@njit(cache=True)
+def _sift_down(keys, idx, size, pos, key, index):
+    while True:
+        child = 2 * pos + 1
+        if child >= size:
+            break
+        right = child + 1
+        if right < size and _before(keys[right], idx[right], keys[child], idx[child]):
+            child = right
+        if _before(keys[child], idx[child], key, index):
+            keys[pos] = keys[child]
+            idx[pos] = idx[child]
+            pos = child
+        else:
+            break
+    keys[pos] = key
+    idx[pos] = index
+
+
+@njit(cache=True)
+def heap_pop(keys, idx, size):
+    """Remove the smallest entry (read it first from ``keys[0], idx[0]``); returns the new size."""
+    size -= 1
+    if size > 0:
+        _sift_down(keys, idx, size, 0, keys[size], idx[size])
+    return size
+
+
+@njit(cache=True)
+def heapify(keys, idx, size):
+    """Arrange the first ``size`` entries into a heap in O(size)."""
+    for pos in range((size >> 1) - 1, -1, -1):
+        _sift_down(keys, idx, size, pos, keys[pos], idx[pos])
+
+
+@njit(cache=True)
+def is_heap(keys, idx, size):
+    """True if the first ``size`` entries satisfy the heap property."""
+    for pos in range(1, size):
+        parent = (pos - 1) >> 1
+        if _before(keys[pos], idx[pos], keys[parent], idx[parent]):
+            return False
+    return True

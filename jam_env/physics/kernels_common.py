@@ -1,0 +1,72 @@
+"""Small numba helpers shared by both engines: step statistics and records.
+
+``stats`` is a float64 vector that a kernel call accumulates into; its slots are
+named by the ``STAT_*`` indices below.  Forces are in force units, slips in
+cell units (displacement of the cylinder), sizes in springs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+STAT_AVALANCHES = 0  #: steps in which at least one spring reset
+STAT_RESETS = 1  #: springs reset (sum of avalanche sizes s)
+STAT_SLIP_SUM = 2  #: sum of slips D
+STAT_SLIP_MAX = 3  #: largest slip D
+STAT_SIZE_MAX = 4  #: largest avalanche size s
+STAT_SLIP_SQ_SUM = 5  #: sum of D**2
+STAT_SPANNING = 6  #: avalanches with s == N
+STAT_FORCE_SUM = 7  #: sum over steps of F after the step
+STAT_FORCE_MAX = 8  #: largest F after any step
+STAT_STEPS = 9  #: steps taken
+STAT_FORCE_DROP_SUM = 10  #: sum of K*D
+STATS_LEN = 11
+
+STAT_NAMES = (
+    "avalanches", "resets", "slip_sum", "slip_max", "size_max", "slip_sq_sum",
+    "spanning", "force_sum", "force_max", "steps", "force_drop_sum",
+)
+
+
+def new_stats() -> np.ndarray:
+    """A zeroed statistics vector (``STAT_FORCE_MAX`` starts at -inf)."""
+    stats = np.zeros(STATS_LEN, dtype=np.float64)
+    stats[STAT_FORCE_MAX] = -np.inf
+    return stats
+
+
+@njit(cache=True, inline="always")
+def add_avalanche(stats, size, slip, K, n_springs):
+    stats[STAT_AVALANCHES] += 1.0
+    stats[STAT_RESETS] += size
+    stats[STAT_SLIP_SUM] += slip
+    stats[STAT_SLIP_SQ_SUM] += slip * slip
+    stats[STAT_FORCE_DROP_SUM] += K * slip
+    if slip > stats[STAT_SLIP_MAX]:
+        stats[STAT_SLIP_MAX] = slip
+    if size > stats[STAT_SIZE_MAX]:
+        stats[STAT_SIZE_MAX] = size
+    if size == n_springs:
+        stats[STAT_SPANNING] += 1.0
+
+
+@njit(cache=True, inline="always")
+def add_force_steps(stats, force_after_first, rise_per_step, n):
+    """Account ``n`` steps whose forces are ``F1, F1+c, ..., F1+(n-1)c``."""
+    if n <= 0:
+        return
+    stats[STAT_STEPS] += n
+    stats[STAT_FORCE_SUM] += n * force_after_first + rise_per_step * (n * (n - 1) / 2.0)
+    last = force_after_first + rise_per_step * (n - 1)
+    top = last if last > force_after_first else force_after_first
+    if top > stats[STAT_FORCE_MAX]:
+        stats[STAT_FORCE_MAX] = top
+
+
+@njit(cache=True, inline="always")
+def write_record(rec_step, rec_size, rec_slip, rec_depth, k, step, size, slip, depth):
+    rec_step[k] = step
+    rec_size[k] = size
+    rec_slip[k] = slip
+    rec_depth[k] = depth

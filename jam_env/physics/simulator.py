@@ -1,0 +1,384 @@
+"""Python orchestration around the engine kernels: ``Simulator`` and ``simulate``.
+
+The kernels (``reference.py``, ``fast.py``) are plain numba functions over
+arrays; this module owns the arrays, validates input, grows record buffers and
+saves/restores state.  Both engines expose the same interface and, for the
+same seed, the same avalanche sequence (see ``tests/test_engine_agreement.py``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+from typing import Any
+
+import numpy as np
+
+from . import fast, reference
+from .kernels_common import STAT_FORCE_MAX, STAT_NAMES, new_stats
+from .params import DragParams, _check_int, _check_real
+from .rng import seed_key
+
+ENGINES = ("fast", "reference")
+STATE_FORMAT = "jam_env.Simulator"
+STATE_VERSION = 1
+MAX_STEPS_PER_CALL = 2**62
+
+#: One record per step in which at least one spring reset.
+AVALANCHE_DTYPE = np.dtype([
+    ("step", np.int64),  # global step number t (the first step is 1)
+    ("size", np.int64),  # s: springs reset in the step
+    ("slip", np.float64),  # D: total relaxation displacement of the cylinder (cells)
+    ("force_drop", np.float64),  # K*D: drop of F during relaxation
+    ("depth", np.int64),  # j of the first spring to fail in the step
+])
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What a run recorded.
+
+    Attributes:
+        force: float64 drag force ``F(t)`` after every ``force_every``-th global
+            step (steps ``t`` with ``t % force_every == 0``); empty if ``force_every == 0``.
+        force_every: the sampling interval in steps (0: no force recorded).
+        avalanches: structured array with fields ``step, size, slip, force_drop, depth``
+            (``AVALANCHE_DTYPE``); empty if records were not requested.
+        stats: totals over the run (``avalanches, resets, slip_sum, slip_max, size_max,
+            slip_sq_sum, spanning, force_sum, force_max, steps, force_drop_sum``).
+        start_step: global step count before the run.
+        n_steps: steps simulated.
+    """
+
+    force: np.ndarray
+    force_every: int
+    avalanches: np.ndarray
+    stats: dict[str, float]
+    start_step: int
+    n_steps: int
+
+    @property
+    def force_steps(self) -> np.ndarray:
+        """Global step number of each force sample."""
+        if self.force_every == 0:
+            return np.zeros(0, dtype=np.int64)
+        first = (self.start_step // self.force_every + 1) * self.force_every
+        return first + self.force_every * np.arange(self.force.shape[0], dtype=np.int64)
+
+
+class _ReferenceEngine:
+    """State of the paper transcription: forces ``f``, thresholds ``g``, reset counts."""
+
+    name = "reference"
+    array_specs = {"f": np.float64, "g": np.float64, "rcount": np.int64, "istate": np.int64}
+
+    def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
+        n = params.n_springs
+        self.params, self.key, self.jdepth = params, key, jdepth
+        self.f = np.empty(n)
+        self.g = np.empty(n)
+        self.rcount = np.empty(n, dtype=np.int64)
+        self.istate = np.zeros(1, dtype=np.int64)
+        self.reset_flag = np.zeros(n, dtype=np.bool_)
+        reference.reference_init(self.f, self.g, self.rcount, jdepth, key, params.f0, params.g0, params.g1)
+
+    @property
+    def step_count(self) -> int:
+        return int(self.istate[0])
+
+    def run(self, K, dU, n_steps, force_every, force_origin, force_out, record, rec, stats):
+        p = self.params
+        return reference.reference_run(
+            self.f, self.g, self.rcount, self.jdepth, self.reset_flag, self.istate, self.key,
+            p.f0, p.g0, p.g1, p.k0, K, dU, p.depth_sum, n_steps, force_every, force_origin,
+            force_out, record, rec[0], rec[1], rec[2], rec[3], stats)
+
+    def force(self) -> float:
+        return float(reference.reference_force(self.f))
+
+    force_exact = force
+
+    def compression(self) -> np.ndarray:
+        p = self.params
+        return (self.f - p.f0 * self.jdepth) / (p.k0 * self.jdepth)
+
+    def failure_compression(self) -> np.ndarray:
+        p = self.params
+        return (self.g - p.f0 * self.jdepth) / (p.k0 * self.jdepth)
+
+    def check(self) -> None:
+        if not np.all(np.isfinite(self.f)) or not np.all(np.isfinite(self.g)):
+            raise ValueError("state: forces and thresholds must be finite")
+        if np.any(self.f >= self.g):
+            raise ValueError("state: every spring must be below its threshold between steps")
+
+
+class _FastEngine:
+    """State of the event-driven engine (see ``fast.py``)."""
+
+    name = "fast"
+    array_specs = {"R": np.float64, "theta": np.float64, "rcount": np.int64,
+                   "heap_key": np.float64, "heap_idx": np.int64,
+                   "fstate": np.float64, "istate": np.int64}
+
+    def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
+        n = params.n_springs
+        self.params, self.key, self.jdepth = params, key, jdepth
+        self.R = np.empty(n)
+        self.theta = np.empty(n)
+        self.rcount = np.empty(n, dtype=np.int64)
+        self.heap_key = np.empty(n)
+        self.heap_idx = np.empty(n, dtype=np.int64)
+        self.failed = np.empty(n, dtype=np.int64)
+        self.fstate = np.zeros(fast.FSTATE_LEN)
+        self.istate = np.zeros(fast.ISTATE_LEN, dtype=np.int64)
+        # Offsets are dropped once U passes a few threshold widths.
+        self.rebase_at = 8.0 * (params.theta_low + params.theta_span)
+        fast.fast_init(self.R, self.theta, self.rcount, self.heap_key, self.heap_idx, self.fstate,
+                       self.istate, key, params.theta_low, params.theta_span, params.ambient_force)
+
+    @property
+    def step_count(self) -> int:
+        return int(self.istate[fast.I_STEP])
+
+    def run(self, K, dU, n_steps, force_every, force_origin, force_out, record, rec, stats):
+        p = self.params
+        return fast.fast_run(
+            self.R, self.theta, self.rcount, self.jdepth, self.heap_key, self.heap_idx, self.failed,
+            self.fstate, self.istate, self.key, p.k0, K, dU, p.theta_low, p.theta_span,
+            p.depth_sum, p.ambient_force, self.rebase_at, n_steps, force_every, force_origin,
+            force_out, record, rec[0], rec[1], rec[2], rec[3], stats)
+
+    def _u(self) -> float:
+        return float(self.fstate[fast.F_U_ANCHOR] + self.istate[fast.I_LOAD_STEPS] * self.fstate[fast.F_DU])
+
+    def force(self) -> float:
+        m = self.istate[fast.I_LOAD_STEPS]
+        return float(self.fstate[fast.F_FORCE_ANCHOR] + m * (self.params.k_t * self.fstate[fast.F_DU]))
+
+    def force_exact(self) -> float:
+        p = self.params
+        return float(fast.fast_force_exact(self.R, self.jdepth, self._u(), p.k0, p.ambient_force))
+
+    def compression(self) -> np.ndarray:
+        return self._u() - self.R
+
+    def failure_compression(self) -> np.ndarray:
+        return self.theta.copy()
+
+    def check(self) -> None:
+        from .heap import is_heap
+
+        n = self.params.n_springs
+        if int(self.istate[fast.I_HEAP_SIZE]) != n:
+            raise ValueError(f"state: heap size must equal the number of springs {n}")
+        if not np.array_equal(np.sort(self.heap_idx), np.arange(n)):
+            raise ValueError("state: heap_idx must be a permutation of the spring indices")
+        for name in ("R", "theta", "heap_key", "fstate"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"state: {name} must be finite")
+        if self.istate[fast.I_LOAD_STEPS] < 0 or self.fstate[fast.F_DU] < 0:
+            raise ValueError("state: loading counters must be non-negative")
+        if not is_heap(self.heap_key, self.heap_idx, n):
+            raise ValueError("state: heap_key/heap_idx do not form a heap")
+        p = self.params
+        lo, hi = p.theta_low, p.theta_low + p.theta_span
+        if np.any(self.theta < lo) or np.any(self.theta > hi):
+            raise ValueError(f"state: theta must lie in [{lo:g}, {hi:g}]")
+        if self.heap_key[0] <= self._u():
+            raise ValueError("state: every spring must be below its threshold between steps")
+
+
+_ENGINE_CLASSES = {"fast": _FastEngine, "reference": _ReferenceEngine}
+
+
+def _check_seed(seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= int(seed) < 2**64:
+        raise ValueError(f"seed must be an integer in [0, 2**64 - 1]; got {seed!r}")
+    return int(seed)
+
+
+def _check_engine(engine: Any) -> str:
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}; got {engine!r}")
+    return engine
+
+
+class Simulator:
+    """A drag-model run that can be advanced in pieces, with controls changed in between.
+
+    Args:
+        params: the scene (``DragParams``); its ``K``, ``v`` and ``dt`` are the
+            initial controls.
+        seed: integer in ``[0, 2**64)``; thresholds are a pure function of
+            ``(seed, spring, reset count)``.
+        engine: ``"fast"`` (event-driven, default) or ``"reference"`` (paper transcription).
+
+    Attributes:
+        K, v, dt: the controls in force for the next step.
+    """
+
+    def __init__(self, params: DragParams, seed: int = 0, engine: str = "fast") -> None:
+        if not isinstance(params, DragParams):
+            raise ValueError(f"params must be a DragParams; got {type(params).__name__}")
+        self.params = params
+        self.seed = _check_seed(seed)
+        self.engine = _check_engine(engine)
+        self.K, self.v, self.dt = params.K, params.v, params.dt
+        self._jdepth = np.arange(params.n_springs, dtype=np.int64) // params.d + 1
+        self._state = _ENGINE_CLASSES[engine](params, seed_key(np.uint64(self.seed)), self._jdepth)
+
+    # ------------------------------------------------------------- observables
+    @property
+    def step_count(self) -> int:
+        """Steps taken so far."""
+        return self._state.step_count
+
+    @property
+    def force(self) -> float:
+        """Current drag force ``F = sum f_ij``, kept incrementally by the fast engine."""
+        return self._state.force()
+
+    def force_exact(self) -> float:
+        """Current drag force recomputed from every spring."""
+        return self._state.force_exact()
+
+    def compression(self) -> np.ndarray:
+        """Compression ``x_ij`` of each spring (cells), shape ``(H, d)``, depth down the rows."""
+        return self._state.compression().reshape(self.params.H, self.params.d)
+
+    def failure_compression(self) -> np.ndarray:
+        """Compression ``theta_ij`` at which each spring fails, shape ``(H, d)``."""
+        return self._state.failure_compression().reshape(self.params.H, self.params.d)
+
+    @property
+    def compression_per_step(self) -> float:
+        """``dU`` under the current controls (eqs. 1-2, or eq. 3 if not ``params.exact``)."""
+        return self.params.compression_per_step(self.K, self.v, self.dt)
+
+    # ----------------------------------------------------------------- advance
+    def set_controls(self, *, K: float | None = None, v: float | None = None,
+                     dt: float | None = None) -> None:
+        """Change ``K``, ``v`` or ``dt`` from the next step on; the current force is kept."""
+        if K is not None:
+            K = _check_real("K", K, 0.0, 1e15, low_open=True)
+        if v is not None:
+            v = _check_real("v", v, 0.0, 1e15, low_open=False)
+        if dt is not None:
+            dt = _check_real("dt", dt, 0.0, 1e15, low_open=True)
+        self.K = self.K if K is None else K
+        self.v = self.v if v is None else v
+        self.dt = self.dt if dt is None else dt
+
+    def advance(self, n_steps: int, *, K: float | None = None, v: float | None = None,
+                dt: float | None = None, force_every: int = 1,
+                record_avalanches: bool = True) -> RunResult:
+        """Simulate ``n_steps`` steps, after applying any new controls.
+
+        ``force_every`` sets the force sampling interval (0: none).  With
+        ``record_avalanches=False`` no per-avalanche records are kept (``stats``
+        still are), so memory does not grow with the run length.
+        """
+        n_steps = _check_int("n_steps", n_steps, 0, MAX_STEPS_PER_CALL)
+        force_every = _check_int("force_every", force_every, 0, MAX_STEPS_PER_CALL)
+        if not isinstance(record_avalanches, bool):
+            raise ValueError(f"record_avalanches must be a bool; got {record_avalanches!r}")
+        self.set_controls(K=K, v=v, dt=dt)
+        start = self.step_count
+        dU = self.compression_per_step
+        force_origin = start // force_every if force_every else 0
+        n_force = (start + n_steps) // force_every - force_origin if force_every else 0
+        force_out = np.empty(n_force)
+        stats = new_stats()
+        chunks = []
+        capacity = min(n_steps, 4096) if record_avalanches else 0
+        done = 0
+        while True:
+            rec = (np.empty(capacity, np.int64), np.empty(capacity, np.int64),
+                   np.empty(capacity, np.float64), np.empty(capacity, np.int64))
+            steps, n_rec = self._state.run(self.K, dU, n_steps - done, force_every, force_origin,
+                                           force_out, record_avalanches, rec, stats)
+            done += steps
+            if n_rec:
+                chunks.append(tuple(a[:n_rec] for a in rec))
+            if done >= n_steps:
+                break
+            capacity = min(max(2 * capacity, 4096), 1 << 24)
+        avalanches = np.zeros(sum(len(c[0]) for c in chunks), dtype=AVALANCHE_DTYPE)
+        if chunks:
+            for field, k in (("step", 0), ("size", 1), ("slip", 2), ("depth", 3)):
+                avalanches[field] = np.concatenate([c[k] for c in chunks])
+            avalanches["force_drop"] = self.K * avalanches["slip"]
+        if n_steps == 0:  # no step taken: the maximum is the force as it stands
+            stats[STAT_FORCE_MAX] = self.force
+        return RunResult(force=force_out, force_every=force_every, avalanches=avalanches,
+                         stats={name: float(val) for name, val in zip(STAT_NAMES, stats)},
+                         start_step=start, n_steps=n_steps)
+
+    # ----------------------------------------------------------- saved states
+    def get_state(self) -> dict[str, Any]:
+        """A versioned plain mapping (str, numbers and numpy arrays) of the full state."""
+        arrays = {name: getattr(self._state, name).copy() for name in self._state.array_specs}
+        return {"format": STATE_FORMAT, "version": STATE_VERSION, "engine": self.engine,
+                "seed": self.seed, "params": self.params.as_dict(),
+                "controls": {"K": self.K, "v": self.v, "dt": self.dt}, "arrays": arrays}
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> Simulator:
+        """Rebuild a simulator from ``get_state()`` output; raises ``ValueError`` if corrupt."""
+        if not isinstance(state, dict):
+            raise ValueError(f"state must be a dict from Simulator.get_state(); got {type(state).__name__}")
+        if state.get("format") != STATE_FORMAT:
+            raise ValueError(f"state['format'] must be {STATE_FORMAT!r}; got {state.get('format')!r}")
+        if state.get("version") != STATE_VERSION:
+            raise ValueError(f"state['version'] must be {STATE_VERSION}; got {state.get('version')!r}")
+        for key in ("engine", "seed", "params", "controls", "arrays"):
+            if key not in state:
+                raise ValueError(f"state is missing the key {key!r}")
+        params_dict = state["params"]
+        if not isinstance(params_dict, dict):
+            raise ValueError("state['params'] must be a dict of DragParams fields")
+        try:
+            params = DragParams(**params_dict)
+        except TypeError as err:
+            raise ValueError(f"state['params'] is not a valid DragParams mapping: {err}") from None
+        sim = cls(params, seed=state["seed"], engine=state["engine"])
+        controls = state["controls"]
+        if not isinstance(controls, dict) or set(controls) != {"K", "v", "dt"}:
+            raise ValueError("state['controls'] must map exactly K, v and dt")
+        sim.set_controls(**controls)
+        arrays = state["arrays"]
+        if not isinstance(arrays, dict) or set(arrays) != set(sim._state.array_specs):
+            raise ValueError(f"state['arrays'] must hold exactly {sorted(sim._state.array_specs)}")
+        for name, dtype in sim._state.array_specs.items():
+            target = getattr(sim._state, name)
+            value = np.asarray(arrays[name])
+            if value.shape != target.shape or value.dtype != dtype:
+                raise ValueError(f"state['arrays'][{name!r}] must have shape {target.shape} and "
+                                 f"dtype {np.dtype(dtype)}; got {value.shape} {value.dtype}")
+            target[...] = value
+        if np.any(sim._state.rcount < 0) or sim._state.istate[0] < 0:
+            raise ValueError("state: reset and step counters must be non-negative")
+        sim._state.check()
+        return sim
+
+    def __getstate__(self) -> dict[str, Any]:
+        return self.get_state()
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(Simulator.from_state(state).__dict__)
+
+    def __repr__(self) -> str:
+        return (f"Simulator(engine={self.engine!r}, seed={self.seed}, step={self.step_count}, "
+                f"K={self.K:g}, v={self.v:g}, dt={self.dt:g}, params={self.params})")
+
+
+def simulate(params: DragParams, n_steps: int, seed: int = 0, engine: str = "fast",
+             force_every: int = 1, record_avalanches: bool = True) -> RunResult:
+    """Run ``n_steps`` steps from the initial state (all springs relaxed).
+
+    Returns a ``RunResult`` with ``force`` sampled every ``force_every`` steps
+    (0: none) and one avalanche record per step with a reset.
+    """
+    sim = Simulator(params, seed=seed, engine=engine)
+    return sim.advance(n_steps, force_every=force_every, record_avalanches=record_avalanches)
