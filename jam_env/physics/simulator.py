@@ -226,7 +226,8 @@ class Simulator:
         self.engine = _check_engine(engine)
         self.K, self.v, self.dt = params.K, params.v, params.dt
         self._jdepth = np.arange(params.n_springs, dtype=np.int64) // params.d + 1
-        self._state = _ENGINE_CLASSES[engine](params, seed_key(np.uint64(self.seed)), self._jdepth)
+        key = np.uint64(seed_key(np.uint64(self.seed)))  # numba returns a Python int
+        self._state = _ENGINE_CLASSES[engine](params, key, self._jdepth)
 
     # ------------------------------------------------------------- observables
     @property

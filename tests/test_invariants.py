@@ -1,0 +1,84 @@
+"""Physical invariants of both engines (MODEL.md, "Facts that make it fast and exact")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jam_env import ENGINES, DragParams, Simulator, simulate
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_force_and_thresholds_after_every_step(engine):
+    params = DragParams.paper(d=2, H=60)
+    sim = Simulator(params, seed=2, engine=engine)
+    n_springs = params.n_springs
+    sizes = []
+    for _ in range(6000):
+        out = sim.advance(1)
+        assert sim.force == pytest.approx(sim.force_exact(), rel=1e-9)
+        assert out.force[0] == sim.force
+        # Every spring is strictly below its failure compression after the step.
+        assert np.all(sim.compression() < sim.failure_compression())
+        assert np.all(sim.compression() >= -1e-12)
+        sizes.extend(out.avalanches["size"].tolist())
+    sizes = np.array(sizes)
+    assert sizes.size > 100
+    assert sizes.min() >= 1 and sizes.max() <= n_springs
+    assert np.any(sizes == n_springs), "the run should include a spanning avalanche"
+
+
+@pytest.mark.parametrize("exact", [True, False])
+@pytest.mark.parametrize("K", [0.5, 1.0, 7.0])
+def test_loading_slope(exact, K):
+    """(1/v) dF/dt = k_t*K/(k_t+K) under eqs. 1-2, and K under eq. 3 (quiet steps)."""
+    params = DragParams.paper(H=200, K=K, v=1.7, dt=0.5, exact=exact)
+    run = simulate(params, 50_000, seed=4, force_every=1)
+    quiet = np.ones(run.force.size - 1, dtype=bool)
+    quiet[run.avalanches["step"] - 2] = False  # a drop between samples t-1 and t
+    slopes = np.diff(run.force)[quiet] / (params.v * params.dt)
+    expected = params.k_t * K / (params.k_t + K) if exact else K
+    assert quiet.sum() > 10_000
+    np.testing.assert_allclose(slopes, expected, rtol=1e-6)
+    assert params.loading_slope() == pytest.approx(expected)
+
+
+def test_force_drop_is_K_times_slip_and_matches_trace():
+    params = DragParams.paper(H=150, K=3.0)
+    run = simulate(params, 100_000, seed=9, force_every=1)
+    av = run.avalanches
+    np.testing.assert_allclose(av["force_drop"], params.K * av["slip"], rtol=1e-15)
+    rise = params.k_t * params.compression_per_step()
+    t = av["step"][av["step"] > 1]
+    drop_from_trace = run.force[t - 2] + rise - run.force[t - 1]
+    np.testing.assert_allclose(drop_from_trace, av["force_drop"][av["step"] > 1], rtol=1e-7, atol=1e-9)
+    assert np.all(av["slip"] > 0) and np.all(np.isfinite(av["slip"]))
+    assert np.all(np.diff(av["step"]) > 0)
+    assert np.all((av["depth"] >= 1) & (av["depth"] <= params.H))
+
+
+def test_spanning_avalanche_resets_force_to_ambient():
+    params = DragParams.paper(H=100)
+    run = simulate(params, 200_000, seed=1, force_every=1)
+    spanning = run.avalanches[run.avalanches["size"] == params.n_springs]
+    assert spanning.size > 10
+    np.testing.assert_allclose(run.force[spanning["step"] - 1], params.ambient_force, rtol=1e-12)
+
+
+def test_slip_order_independence_formula():
+    """D = sum_B k_n x_n / (K + k_t - k_B), with x_n taken before relaxation."""
+    params = DragParams.paper(H=80, d=2, K=2.0)
+    sim = Simulator(params, seed=6, engine="reference")
+    checked = 0
+    while checked < 40:
+        x_before = sim.compression().ravel() + sim.compression_per_step
+        out = sim.advance(1)
+        if len(out.avalanches) == 0:
+            continue
+        reset = sim.compression().ravel() == 0.0
+        j = np.repeat(np.arange(1, params.H + 1), params.d)
+        k = params.k0 * j
+        expected = np.sum(k[reset] * x_before[reset]) / (params.K + params.k_t - k[reset].sum())
+        assert out.avalanches["size"][0] == reset.sum()
+        assert out.avalanches["slip"][0] == pytest.approx(expected, rel=1e-9)
+        checked += 1
