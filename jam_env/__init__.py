@@ -1,6 +1,29 @@
-"""JamDrag: the Kahng et al. (2001) granular drag model as a Gymnasium environment."""
+"""JamDrag: the Kahng et al. (2001) granular drag model as a Gymnasium environment.
 
+``import jam_env`` registers ``JamDrag-v0`` (single env and native vector env).
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from .env import JamDragEnv
 from .physics import AVALANCHE_DTYPE, ENGINES, DragParams, RunResult, Simulator, simulate
+from .task import CONTROLS, REWARD_TERMS, SCENES, TaskConfig
+from .vector import JamDragVectorEnv
 
 __version__ = "0.1.0"
-__all__ = ["AVALANCHE_DTYPE", "ENGINES", "DragParams", "RunResult", "Simulator", "simulate"]
+
+#: Decisions per episode: about 10 sawtooth cycles of the default scene at K = 1.
+MAX_EPISODE_STEPS = 400
+
+if "JamDrag-v0" not in registry:
+    register(
+        id="JamDrag-v0",
+        entry_point="jam_env.env:JamDragEnv",
+        vector_entry_point="jam_env.vector:JamDragVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
+
+__all__ = [
+    "AVALANCHE_DTYPE", "CONTROLS", "ENGINES", "MAX_EPISODE_STEPS", "REWARD_TERMS", "SCENES", "DragParams",
+    "JamDragEnv", "JamDragVectorEnv", "RunResult", "Simulator", "TaskConfig", "simulate",
+]

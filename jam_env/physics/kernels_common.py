@@ -21,11 +21,12 @@ STAT_FORCE_SUM = 7  #: sum over steps of F after the step
 STAT_FORCE_MAX = 8  #: largest F after any step
 STAT_STEPS = 9  #: steps taken
 STAT_FORCE_DROP_SUM = 10  #: sum of K*D
-STATS_LEN = 11
+STAT_SIZE_SQ_SUM = 11  #: sum of s**2
+STATS_LEN = 12
 
 STAT_NAMES = (
     "avalanches", "resets", "slip_sum", "slip_max", "size_max", "slip_sq_sum",
-    "spanning", "force_sum", "force_max", "steps", "force_drop_sum",
+    "spanning", "force_sum", "force_max", "steps", "force_drop_sum", "size_sq_sum",
 )
 
 
@@ -40,6 +41,7 @@ def new_stats() -> np.ndarray:
 def add_avalanche(stats, size, slip, K, n_springs):
     stats[STAT_AVALANCHES] += 1.0
     stats[STAT_RESETS] += size
+    stats[STAT_SIZE_SQ_SUM] += size * size
     stats[STAT_SLIP_SUM] += slip
     stats[STAT_SLIP_SQ_SUM] += slip * slip
     stats[STAT_FORCE_DROP_SUM] += K * slip

@@ -1,0 +1,287 @@
+"""Batched task state and the compiled decision kernels shared by ``env.py`` and ``vector.py``.
+
+Every sub-environment's fast-engine state lives in one row of two packed arrays:
+
+* ``fbuf[e] = [fstate (4) | R (N) | theta (N) | heap_key (N)]`` (float64);
+* ``ibuf[e] = [istate (3) | rcount (N) | heap_idx (N) | scratch (N)]`` (int64).
+
+One decision (``env_decision``) maps the action to ``(K, v)``, picks the number
+of sub-steps that resolves the loading, runs the event-driven engine
+(``physics.fast.fast_run``) and turns its statistics into the observation and
+the reward terms.  The single environment is a batch of one, so ``make`` and
+``make_vec`` produce the same trajectories bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .physics import fast
+from .physics.kernels_common import (
+    STAT_FORCE_SUM,
+    STAT_SIZE_SQ_SUM,
+    STAT_SLIP_SQ_SUM,
+    STAT_SPANNING,
+    STAT_STEPS,
+    STATS_LEN,
+)
+from .task import (
+    C_BURN_IN,
+    C_CONTROL,
+    C_DECISION_TIME,
+    C_DEPTH_SUM,
+    C_EXACT,
+    C_F0,
+    C_FORCE_SCALE,
+    C_K0,
+    C_K_FIXED,
+    C_K_MAX,
+    C_K_MIN,
+    C_MAX_DU,
+    C_MAX_SUBSTEPS,
+    C_N_SPRINGS,
+    C_REBASE_AT,
+    C_SLIP_SCALE,
+    C_TERMINATE_SPANNING,
+    C_THETA_LOW,
+    C_THETA_SPAN,
+    C_V_FIXED,
+    C_V_MAX,
+    C_V_MIN,
+    C_V_REF,
+    C_W_FORCE,
+    C_W_PROGRESS,
+    C_W_SIZE,
+    C_W_SLIP,
+)
+
+# Per-env outputs besides obs and reward: the decision's controls and sub-steps,
+# followed by the engine's statistics (``STAT_*``).
+OUT_K, OUT_V, OUT_SUBSTEPS, OUT_FORCE, OUT_MEAN_FORCE = range(5)
+OUT_STATS = 5
+OUT_LEN = OUT_STATS + STATS_LEN
+N_TERMS = 4  # force, slip, size, progress
+
+
+@njit(cache=True, inline="always")
+def _rows(fbuf, ibuf, e, n):
+    fs = fbuf[e, 0:4]
+    R = fbuf[e, 4:4 + n]
+    theta = fbuf[e, 4 + n:4 + 2 * n]
+    hkey = fbuf[e, 4 + 2 * n:4 + 3 * n]
+    ist = ibuf[e, 0:3]
+    rcount = ibuf[e, 3:3 + n]
+    hidx = ibuf[e, 3 + n:3 + 2 * n]
+    scratch = ibuf[e, 3 + 2 * n:3 + 3 * n]
+    return fs, R, theta, hkey, ist, rcount, hidx, scratch
+
+
+@njit(cache=True)
+def controls_from_action(cfg, a0, a1):
+    """``(K, v)`` for actions in [-1, 1] (clipped): K log-linear in K_range, v linear in v_range."""
+    control = cfg[C_CONTROL]
+    K = cfg[C_K_FIXED]
+    v = cfg[C_V_FIXED]
+    a0 = min(1.0, max(-1.0, a0))
+    a1 = min(1.0, max(-1.0, a1))
+    if control == 0.0 or control == 2.0:
+        K = cfg[C_K_MIN] * (cfg[C_K_MAX] / cfg[C_K_MIN]) ** ((a0 + 1.0) / 2.0)
+    if control == 1.0:
+        v = cfg[C_V_MIN] + (cfg[C_V_MAX] - cfg[C_V_MIN]) * (a0 + 1.0) / 2.0
+    elif control == 2.0:
+        v = cfg[C_V_MIN] + (cfg[C_V_MAX] - cfg[C_V_MIN]) * (a1 + 1.0) / 2.0
+    return K, v
+
+
+@njit(cache=True)
+def plan_decision(cfg, K, v):
+    """``(n_substeps, dU)``: the fewest sub-steps with ``dU <= max_compression_per_step``."""
+    k_t = cfg[C_K0] * cfg[C_DEPTH_SUM]
+    denominator = k_t + K if cfg[C_EXACT] != 0.0 else k_t
+    total = K * v * cfg[C_DECISION_TIME] / denominator
+    n = math.ceil(total / cfg[C_MAX_DU])
+    n = max(1.0, min(cfg[C_MAX_SUBSTEPS], n))
+    dt = cfg[C_DECISION_TIME] / n
+    return np.int64(n), K * v * dt / denominator
+
+
+@njit(cache=True)
+def current_force(fs, ist, cfg):
+    return fs[fast.F_FORCE_ANCHOR] + ist[fast.I_LOAD_STEPS] * (cfg[C_K0] * cfg[C_DEPTH_SUM] * fs[fast.F_DU])
+
+
+@njit(cache=True)
+def finish_decision(cfg, K, v, n_sub, force_now, stats, hist, obs, terms, out):
+    """Observation, reward terms and per-env outputs from one decision's statistics.
+
+    Returns ``(reward, terminated)``.
+    """
+    scale = cfg[C_FORCE_SCALE]
+    f0 = cfg[C_F0]
+    steps = max(stats[STAT_STEPS], 1.0)
+    mean_force = stats[STAT_FORCE_SUM] / steps
+    n_springs = cfg[C_N_SPRINGS]
+    terms[0] = -(mean_force - f0) / scale
+    terms[1] = -stats[STAT_SLIP_SQ_SUM] * cfg[C_SLIP_SCALE] ** 2
+    terms[2] = -stats[STAT_SIZE_SQ_SUM] / (n_springs * n_springs)
+    terms[3] = v / cfg[C_V_REF]
+    reward = (cfg[C_W_FORCE] * terms[0] + cfg[C_W_SLIP] * terms[1] + cfg[C_W_SIZE] * terms[2]
+              + cfg[C_W_PROGRESS] * terms[3])
+    push_history(hist, (force_now - f0) / scale)
+    write_obs(cfg, hist, (mean_force - f0) / scale, K, v, obs)
+    out[OUT_K] = K
+    out[OUT_V] = v
+    out[OUT_SUBSTEPS] = n_sub
+    out[OUT_FORCE] = force_now
+    out[OUT_MEAN_FORCE] = mean_force
+    for i in range(STATS_LEN):
+        out[OUT_STATS + i] = stats[i]
+    terminated = cfg[C_TERMINATE_SPANNING] != 0.0 and stats[STAT_SPANNING] > 0.0
+    return reward, terminated
+
+
+@njit(cache=True, inline="always")
+def push_history(hist, value):
+    for i in range(hist.shape[0] - 1):
+        hist[i] = hist[i + 1]
+    hist[hist.shape[0] - 1] = value
+
+
+@njit(cache=True)
+def write_obs(cfg, hist, mean_norm, K, v, obs):
+    """``obs = [force history (oldest first), mean force of the decision, K feature, v feature]``."""
+    top = (cfg[C_THETA_LOW] + cfg[C_THETA_SPAN]) * cfg[C_K0] * cfg[C_DEPTH_SUM] / cfg[C_FORCE_SCALE]
+    length = hist.shape[0]
+    for i in range(length):
+        obs[i] = min(top, max(0.0, hist[i]))
+    obs[length] = min(top, max(0.0, mean_norm))
+    k_lo, k_hi = cfg[C_K_MIN], cfg[C_K_MAX]
+    k_feat = 0.0 if k_hi == k_lo else 2.0 * math.log(K / k_lo) / math.log(k_hi / k_lo) - 1.0
+    v_lo, v_hi = cfg[C_V_MIN], cfg[C_V_MAX]
+    v_feat = 0.0 if v_hi == v_lo else 2.0 * (v - v_lo) / (v_hi - v_lo) - 1.0
+    obs[length + 1] = min(1.0, max(-1.0, k_feat))
+    obs[length + 2] = min(1.0, max(-1.0, v_feat))
+
+
+@njit(cache=True)
+def run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_steps, stats, record, rec_step,
+               rec_size, rec_slip, rec_depth):
+    """``fast_run`` on row ``e``; returns ``(steps_done, records)``."""
+    fs, R, theta, hkey, ist, rcount, hidx, scratch = _rows(fbuf, ibuf, e, n)
+    dummy_force = np.empty(0)
+    return fast.fast_run(R, theta, rcount, jdepth, hkey, hidx, scratch, fs, ist, key,
+                         cfg[C_K0], K, dU, cfg[C_THETA_LOW], cfg[C_THETA_SPAN], np.int64(cfg[C_DEPTH_SUM]),
+                         cfg[C_F0], cfg[C_REBASE_AT], n_steps, 0, 0, dummy_force, record,
+                         rec_step, rec_size, rec_slip, rec_depth, stats)
+
+
+@njit(cache=True)
+def env_decision(fbuf, ibuf, e, jdepth, key, cfg, a0, a1, hist, obs, terms, out):
+    """One decision of env ``e`` without avalanche records; returns ``(reward, terminated)``."""
+    n = jdepth.shape[0]
+    K, v = controls_from_action(cfg, a0, a1)
+    n_sub, dU = plan_decision(cfg, K, v)
+    stats = np.zeros(STATS_LEN)
+    empty_i = np.empty(0, dtype=np.int64)
+    empty_f = np.empty(0)
+    run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_sub, stats, False,
+               empty_i, empty_i, empty_f, empty_i)
+    fs, R, theta, hkey, ist, rcount, hidx, scratch = _rows(fbuf, ibuf, e, n)
+    return finish_decision(cfg, K, v, n_sub, current_force(fs, ist, cfg), stats, hist, obs, terms, out)
+
+
+@njit(cache=True)
+def env_reset(fbuf, ibuf, e, jdepth, key, cfg, phase, hist, obs, terms, out):
+    """Fresh springs, burn-in to the stationary state, then fill the history.
+
+    Burn-in loads the springs by ``(burn_in + phase)`` threshold widths
+    ``(g1-f0)/k0`` at the finest allowed step, with the neutral action's ``K``;
+    ``phase`` in [0, 1) puts the episode start at a random point of the
+    sawtooth.  The history is then filled by ``history_length`` decisions at
+    the neutral action, so the first observation is a real force history.
+    """
+    n = jdepth.shape[0]
+    fs, R, theta, hkey, ist, rcount, hidx, scratch = _rows(fbuf, ibuf, e, n)
+    fast.fast_init(R, theta, rcount, hkey, hidx, fs, ist, key, cfg[C_THETA_LOW], cfg[C_THETA_SPAN], cfg[C_F0])
+    K, v = controls_from_action(cfg, 0.0, 0.0)
+    width = cfg[C_THETA_LOW] + cfg[C_THETA_SPAN]
+    n_burn = np.int64(math.ceil((cfg[C_BURN_IN] + phase) * width / cfg[C_MAX_DU]))
+    stats = np.zeros(STATS_LEN)
+    empty_i = np.empty(0, dtype=np.int64)
+    empty_f = np.empty(0)
+    run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, cfg[C_MAX_DU], n_burn, stats, False,
+               empty_i, empty_i, empty_f, empty_i)
+    force_now = current_force(fs, ist, cfg)
+    for i in range(hist.shape[0]):
+        hist[i] = (force_now - cfg[C_F0]) / cfg[C_FORCE_SCALE]
+    for _ in range(hist.shape[0]):
+        env_decision(fbuf, ibuf, e, jdepth, key, cfg, 0.0, 0.0, hist, obs, terms, out)
+
+
+@njit(cache=True, parallel=True)
+def batch_step(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards,
+               terms, out, terminated):
+    """In one compiled call, per env: ``mode`` 0 leaves it, 1 steps it, 2 resets it."""
+    for e in prange(fbuf.shape[0]):
+        if mode[e] == 0:
+            continue
+        if mode[e] == 2:
+            env_reset(fbuf, ibuf, e, jdepth, keys[e], cfg, phases[e], hist[e], obs[e], terms[e], out[e])
+            rewards[e] = 0.0
+            terminated[e] = False
+        else:
+            a1 = actions[e, 1] if actions.shape[1] > 1 else 0.0
+            rewards[e], terminated[e] = env_decision(fbuf, ibuf, e, jdepth, keys[e], cfg, actions[e, 0], a1,
+                                                     hist[e], obs[e], terms[e], out[e])
+
+
+@njit(cache=True)
+def single_step(fbuf, ibuf, jdepth, key, cfg, a0, a1, hist, obs, terms, out):
+    """Serial step of env 0 (the single environment)."""
+    return env_decision(fbuf, ibuf, 0, jdepth, key, cfg, a0, a1, hist[0], obs[0], terms[0], out[0])
+
+
+@njit(cache=True)
+def single_reset(fbuf, ibuf, jdepth, key, cfg, phase, hist, obs, terms, out):
+    env_reset(fbuf, ibuf, 0, jdepth, key, cfg, phase, hist[0], obs[0], terms[0], out[0])
+
+
+class DragBatch:
+    """Packed state of ``num_envs`` sub-environments of one ``TaskConfig``."""
+
+    def __init__(self, config, num_envs: int) -> None:
+        self.config = config
+        self.cfg = config.config_vector()
+        p = config.params
+        n = p.n_springs
+        self.num_envs = num_envs
+        self.n_springs = n
+        self.jdepth = np.arange(n, dtype=np.int64) // p.d + 1
+        self.fbuf = np.zeros((num_envs, 4 + 3 * n))
+        self.ibuf = np.zeros((num_envs, 3 + 3 * n), dtype=np.int64)
+        self.keys = np.zeros(num_envs, dtype=np.uint64)
+        self.hist = np.zeros((num_envs, config.history_length))
+        self.obs = np.zeros((num_envs, config.obs_dim), dtype=np.float64)
+        self.terms = np.zeros((num_envs, N_TERMS))
+        self.out = np.zeros((num_envs, OUT_LEN))
+        self.rewards = np.zeros(num_envs)
+        self.terminated = np.zeros(num_envs, dtype=np.bool_)
+
+    def compression(self, e: int) -> np.ndarray:
+        """Spring compressions of env ``e`` (cells), shape ``(H, d)``."""
+        n = self.n_springs
+        fs, ist = self.fbuf[e, 0:4], self.ibuf[e, 0:3]
+        U = fs[fast.F_U_ANCHOR] + ist[fast.I_LOAD_STEPS] * fs[fast.F_DU]
+        p = self.config.params
+        return (U - self.fbuf[e, 4:4 + n]).reshape(p.H, p.d)
+
+    def failure_compression(self, e: int) -> np.ndarray:
+        n = self.n_springs
+        p = self.config.params
+        return self.fbuf[e, 4 + n:4 + 2 * n].reshape(p.H, p.d).copy()
+
+    def force(self, e: int) -> float:
+        return float(current_force(self.fbuf[e, 0:4], self.ibuf[e, 0:3], self.cfg))

@@ -1,0 +1,235 @@
+"""``JamDrag-v0``: control the drag on a cylinder pulled through a granular medium."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import batch
+from .physics.kernels_common import STAT_NAMES
+from .physics.rng import seed_key
+from .task import REWARD_TERMS, TaskConfig
+
+RENDER_MODES = ("human", "rgb_array", "ansi")
+
+
+def make_spaces(config: TaskConfig) -> tuple[spaces.Box, spaces.Box]:
+    """Single-env action and observation spaces for ``config``."""
+    action_space = spaces.Box(-1.0, 1.0, shape=(config.action_dim,), dtype=np.float32)
+    length = config.history_length
+    low = np.zeros(config.obs_dim, dtype=np.float32)
+    high = np.full(config.obs_dim, config.max_normalised_force, dtype=np.float32)
+    low[length + 1:] = -1.0
+    high[length + 1:] = 1.0
+    return action_space, spaces.Box(low, high, dtype=np.float32)
+
+
+def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
+    """The action as float64 of ``shape``; ``ValueError`` for NaN/inf or a wrong shape/dtype."""
+    array = np.asarray(action)
+    if array.dtype.kind not in "fiu" or array.dtype == np.bool_:
+        raise ValueError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
+    if array.shape != shape:
+        if array.size == int(np.prod(shape)) and array.ndim <= 1 and len(shape) == 1:
+            array = array.reshape(shape)
+        else:
+            raise ValueError(f"{name} must have shape {shape}; got {array.shape}")
+    array = array.astype(np.float64, copy=False)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite (NaN and inf are refused); got {array!r}")
+    return array
+
+
+def step_info(b: batch.DragBatch, e: int) -> dict[str, Any]:
+    """The info dict of env ``e`` after a decision."""
+    out = b.out[e]
+    stats = out[batch.OUT_STATS:]
+    info = {"force": out[batch.OUT_FORCE], "mean_force": out[batch.OUT_MEAN_FORCE],
+            "K": out[batch.OUT_K], "v": out[batch.OUT_V], "substeps": int(out[batch.OUT_SUBSTEPS]),
+            "reward_terms": {name: b.terms[e, i] for i, name in enumerate(REWARD_TERMS)}}
+    info.update({f"avalanche_{name}": stats[i] for i, name in enumerate(STAT_NAMES)})
+    return info
+
+
+class JamDragEnv(gym.Env):
+    """Pulling a cylinder through a granular medium: keep the drag and the slips small.
+
+    ## Description
+
+    The Kahng-Albert-Schiffer-Barabasi model (Phys. Rev. E 64, 051303, 2001): a
+    vertical cylinder of width ``d`` inserted to depth ``H`` is pushed by
+    ``d x H`` grain springs (stiffness ``k0*j``, ambient force ``f0*j``,
+    random thresholds in ``[g0*j, g1*j]``), and held by an external spring
+    ``K`` to a fixed stop while the medium moves at velocity ``v``.  Springs
+    load, fail and shed their load onto the others (eqs. 1-3); the drag force
+    ``F(t)`` is a sawtooth of slow linear rises and system-spanning avalanches.
+    The agent sets the stop stiffness ``K``, the pulling velocity ``v``, or both,
+    once per decision of ``decision_time`` time units.  The physics is exact
+    (event-driven engine, see ``jam_env.physics.fast``); each decision is
+    resolved into sub-steps with compression ``dU <= max_compression_per_step``.
+    A change of ``K`` or ``v`` applies from the next sub-step and keeps the
+    current force.
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,) or (2,), float32)``; out-of-range values are clipped,
+    NaN or inf raise ``ValueError``.
+
+    * ``control="stiffness"``: ``K = K_min*(K_max/K_min)**((a+1)/2)`` (log scale), ``v`` fixed.
+    * ``control="velocity"``: ``v = v_min + (v_max-v_min)*(a+1)/2`` (linear), ``K`` fixed.
+    * ``control="both"``: ``a[0]`` sets ``K`` and ``a[1]`` sets ``v`` as above.
+
+    Defaults: ``K_range=(1, 100)``, ``v_range=(0, 2)``; the fixed values are the scene's.
+
+    ## Observation Space
+
+    ``Box(float32)`` of shape ``(history_length + 3,)``:
+
+    * ``[0:L]``: the normalised drag force ``(F - F0)/F_scale`` at the end of each
+      of the last ``L = history_length`` decisions, oldest first, with
+      ``F0 = f0*d*H(H+1)/2`` and ``F_scale = 0.5*k_t*(g1-f0)/k0``: a sawtooth of
+      the default scene spans roughly [0, 1]; bounds ``[0, k_t*(g1-f0)/(k0*F_scale)]``;
+    * ``[L]``: the time-averaged normalised force over the last decision;
+    * ``[L+1]``: ``K`` on the action's log scale, in [-1, 1];
+    * ``[L+2]``: ``v`` on the action's linear scale, in [-1, 1].
+
+    ## Rewards
+
+    A weighted sum of named terms (``reward_weights``; each term is in
+    ``info["reward_terms"]``):
+
+    * ``force`` (weight 1): minus the time-averaged normalised force of the decision;
+    * ``slip`` (weight 25): minus ``sum (K_scene*D/F_scale)**2`` over the decision's
+      avalanches, ``D`` the slip of the cylinder: large avalanches cost by the
+      slip they cause (a spanning avalanche at ``K = 1`` costs about 0.6);
+    * ``size`` (weight 0): minus ``sum (s/N)**2``, the avalanche sizes;
+    * ``progress`` (weight 0.5): ``v/v_scene``, the medium's advance past the cylinder (a
+      constant under stiffness control; without it, velocity control would simply stop).
+
+    A penalty on ``s`` alone rewards little control: a spanning avalanche resets
+    all ``N`` springs whatever ``K`` is.  What the controller changes is the slip
+    ``D = (force released)/K`` and how long it works against a high force.
+
+    ## Starting State
+
+    All springs relaxed with fresh thresholds, then a burn-in that loads them by
+    ``burn_in + u`` threshold widths (``u ~ U[0, 1)``, a random sawtooth phase)
+    at the neutral action, then ``history_length`` neutral decisions to fill the
+    history.  The engine's counter-based thresholds are seeded from ``np_random``.
+
+    ## Episode End
+
+    Truncation only by the ``TimeLimit`` of the registration
+    (``max_episode_steps=400`` decisions, about 10 sawtooth cycles at ``K = 1``).
+    Termination only with ``terminate_on_spanning=True``: the episode ends at
+    the first system-spanning avalanche.
+
+    ## Arguments
+
+    ``gym.make("JamDrag-v0", control="stiffness", scene="default", params=None,
+    decision_time=10.0, history_length=16, K_range=(1, 100), v_range=(0, 2),
+    max_compression_per_step=None, reward_weights=None, burn_in=3.0,
+    terminate_on_spanning=False, render_mode=None)``
+
+    * ``scene``: ``"default"`` (``d=1, H=100``, the paper's other parameters) or
+      ``"paper_fig2a"``, ``"paper_fig2b"``, ``"paper_fig2c"``, ``"paper_fig3b_soft"``;
+    * ``params``: a ``DragParams``, or a dict of overrides of the scene's;
+    * ``max_compression_per_step``: default ``(g1-g0)/(4000*k0)``;
+    * ``reward_weights``: a dict with keys from ``force, slip, size, progress``.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 30}
+
+    def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}; got {render_mode!r}")
+        try:
+            self.config = TaskConfig.from_kwargs(**kwargs)
+        except TypeError as err:
+            raise ValueError(f"JamDragEnv: {err}") from None
+        self.render_mode = render_mode
+        self.action_space, self.observation_space = make_spaces(self.config)
+        self._batch = batch.DragBatch(self.config, 1)
+        self._key = np.uint64(0)
+        self._action_shape = self.action_space.shape
+        self._has_reset = False
+        self._renderer = None
+        if render_mode is not None:
+            from .render import Renderer
+
+            self._renderer = Renderer(self.config)
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        b = self._batch
+        self._key = np.uint64(seed_key(np.uint64(int(self.np_random.integers(0, 2**63)))))
+        phase = float(self.np_random.random())
+        batch.single_reset(b.fbuf, b.ibuf, b.jdepth, self._key, b.cfg, phase, b.hist, b.obs, b.terms, b.out)
+        self._has_reset = True
+        if self._renderer is not None:
+            self._renderer.reset(b, 0)
+        return b.obs[0].astype(np.float32), self._reset_info()
+
+    def step(self, action):
+        if not self._has_reset:
+            raise RuntimeError("JamDragEnv.step() called before reset(); call reset() first")
+        a = check_action(action, self._action_shape)
+        b = self._batch
+        a1 = a[1] if a.shape[0] > 1 else 0.0
+        reward, terminated = batch.single_step(b.fbuf, b.ibuf, b.jdepth, self._key, b.cfg, a[0], a1,
+                                               b.hist, b.obs, b.terms, b.out)
+        if self._renderer is not None:
+            self._renderer.record(b, 0)
+            if self.render_mode == "human":
+                self.render()
+        return b.obs[0].astype(np.float32), float(reward), bool(terminated), False, step_info(b, 0)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode to gym.make")
+            return None
+        if self.render_mode == "ansi":
+            return self._renderer.text(self._batch, 0)
+        frame = self._renderer.frame(self._batch, 0)
+        if self.render_mode == "human":
+            self._renderer.show(frame)
+            return None
+        return frame
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+
+    # ------------------------------------------------------------ helpers
+    def _reset_info(self) -> dict[str, Any]:
+        b = self._batch
+        return {"force": b.force(0), "K": b.out[0, batch.OUT_K], "v": b.out[0, batch.OUT_V]}
+
+    @property
+    def force(self) -> float:
+        """Current drag force ``F``."""
+        return self._batch.force(0)
+
+    def compression(self) -> np.ndarray:
+        """Spring compressions (cells), shape ``(H, d)``."""
+        return self._batch.compression(0)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self.render_mode is not None:
+            from .render import Renderer
+
+            self._renderer = Renderer(self.config)

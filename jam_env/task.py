@@ -1,0 +1,189 @@
+"""The control task on top of the drag model: scenes, controls, observation and reward.
+
+``TaskConfig`` turns the environment's keyword arguments into validated numbers;
+``env.py`` and ``vector.py`` share it and the batched kernels in ``batch.py``.
+
+Time is measured in the paper's units (``dt = 1`` steps of the paper's figures).
+One *decision* lasts ``decision_time`` time units; inside it the engine takes
+``n`` sub-steps chosen from the current ``K`` and ``v`` so that the compression
+per sub-step ``dU = K*v*dt/(k_t+K)`` stays at most ``max_compression_per_step``
+(MODEL.md, "Resolve the loading").  Quiet sub-steps cost nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+
+from .physics.params import DragParams, _check_int, _check_real
+
+CONTROLS = ("stiffness", "velocity", "both")
+
+#: Named scenes.  ``default`` is the RL task; the ``paper_*`` ones are Fig. 2 and 3b.
+SCENES: dict[str, dict[str, Any]] = {
+    "default": dict(d=1, H=100),
+    "paper_fig2a": dict(d=2, H=1000),
+    "paper_fig2b": dict(d=1, H=1000),
+    "paper_fig2c": dict(d=1, H=500),
+    "paper_fig3b_soft": dict(d=1, H=1000, k0=1e-6),
+}
+
+#: Reward terms, in the order of ``info["reward_terms"]`` and of the weights.
+REWARD_TERMS = ("force", "slip", "size", "progress")
+
+# Layout of the float config vector handed to the kernels.
+(C_K_MIN, C_K_MAX, C_V_MIN, C_V_MAX, C_K_FIXED, C_V_FIXED, C_DECISION_TIME, C_MAX_DU,
+ C_FORCE_SCALE, C_SLIP_SCALE, C_W_FORCE, C_W_SLIP, C_W_SIZE, C_W_PROGRESS, C_V_REF,
+ C_CONTROL, C_MAX_SUBSTEPS, C_TERMINATE_SPANNING, C_K0, C_THETA_LOW, C_THETA_SPAN,
+ C_DEPTH_SUM, C_F0, C_REBASE_AT, C_EXACT, C_N_SPRINGS, C_BURN_IN) = range(27)
+CONFIG_LEN = 27
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    """Validated task settings (see ``JamDragEnv`` for the meaning of each)."""
+
+    params: DragParams
+    control: str = "stiffness"
+    decision_time: float = 10.0
+    history_length: int = 16
+    K_range: tuple[float, float] = (1.0, 100.0)
+    v_range: tuple[float, float] = (0.0, 2.0)
+    max_compression_per_step: float | None = None
+    max_substeps: int = 10**9
+    reward_weights: tuple[float, float, float, float] = (1.0, 25.0, 0.0, 0.5)
+    burn_in: float = 3.0
+    terminate_on_spanning: bool = False
+
+    # ------------------------------------------------------------------ build
+    @classmethod
+    def from_kwargs(cls, *, control: str = "stiffness", scene: str = "default",
+                    params: DragParams | dict[str, Any] | None = None,
+                    decision_time: float = 10.0, history_length: int = 16,
+                    K_range: tuple[float, float] = (1.0, 100.0),
+                    v_range: tuple[float, float] = (0.0, 2.0),
+                    max_compression_per_step: float | None = None,
+                    reward_weights: dict[str, float] | None = None,
+                    burn_in: float = 3.0, terminate_on_spanning: bool = False) -> TaskConfig:
+        if control not in CONTROLS:
+            raise ValueError(f"control must be one of {CONTROLS}; got {control!r}")
+        if scene not in SCENES:
+            raise ValueError(f"scene must be one of {sorted(SCENES)}; got {scene!r}")
+        base = DragParams.paper(**SCENES[scene])
+        if isinstance(params, DragParams):
+            base = params
+        elif isinstance(params, dict):
+            base = base.replace(**params)
+        elif params is not None:
+            raise ValueError(f"params must be a DragParams, a dict of DragParams overrides or None; "
+                             f"got {type(params).__name__}")
+        decision_time = _check_real("decision_time", decision_time, 0.0, 1e12, low_open=True)
+        history_length = _check_int("history_length", history_length, 1, 4096)
+        K_range = _check_range("K_range", K_range, 0.0, 1e12, open_low=True)
+        v_range = _check_range("v_range", v_range, 0.0, 1e12, open_low=False)
+        if max_compression_per_step is None:
+            # 1/4000 of the threshold span: far below it, as MODEL.md asks.
+            width = base.theta_span if base.theta_span > 0 else base.theta_low
+            max_compression_per_step = width / 4000.0
+        max_compression_per_step = _check_real("max_compression_per_step", max_compression_per_step,
+                                               0.0, 1e12, low_open=True)
+        weights = dict(zip(REWARD_TERMS, cls.reward_weights))
+        if reward_weights is not None:
+            if not isinstance(reward_weights, dict):
+                raise ValueError(f"reward_weights must be a dict with keys from {REWARD_TERMS}")
+            unknown = set(reward_weights) - set(REWARD_TERMS)
+            if unknown:
+                raise ValueError(f"reward_weights has unknown terms {sorted(unknown)}; "
+                                 f"allowed: {REWARD_TERMS}")
+            for name, value in reward_weights.items():
+                weights[name] = _check_real(f"reward_weights[{name!r}]", value, -1e12, 1e12,
+                                            low_open=False)
+        burn_in = _check_real("burn_in", burn_in, 0.0, 1e6, low_open=False)
+        if not isinstance(terminate_on_spanning, bool):
+            raise ValueError(f"terminate_on_spanning must be a bool; got {terminate_on_spanning!r}")
+        return cls(params=base, control=control, decision_time=decision_time,
+                   history_length=history_length, K_range=K_range, v_range=v_range,
+                   max_compression_per_step=max_compression_per_step,
+                   reward_weights=tuple(weights[name] for name in REWARD_TERMS),
+                   burn_in=burn_in, terminate_on_spanning=terminate_on_spanning)
+
+    # ---------------------------------------------------------------- derived
+    @property
+    def action_dim(self) -> int:
+        return 2 if self.control == "both" else 1
+
+    @property
+    def obs_dim(self) -> int:
+        """Force history, mean force of the last decision, and the two control settings."""
+        return self.history_length + 3
+
+    @property
+    def force_scale(self) -> float:
+        """Force unit of the observation: ``0.5*k_t*(g1-f0)/k0``; a sawtooth spans about [0, 1]."""
+        p = self.params
+        return 0.5 * p.k_t * (p.theta_low + p.theta_span)
+
+    @property
+    def max_normalised_force(self) -> float:
+        """Upper bound of ``(F-F0)/force_scale``: every spring at its largest threshold."""
+        p = self.params
+        return p.k_t * (p.theta_low + p.theta_span) / self.force_scale
+
+    def controls_for(self, action: np.ndarray) -> tuple[float, float]:
+        """``(K, v)`` for an action in [-1, 1]^dim (clipped): K log-linear, v linear."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        K, v = self.params.K, self.params.v
+        if self.control in ("stiffness", "both"):
+            K = self.K_range[0] * (self.K_range[1] / self.K_range[0]) ** ((a[0] + 1.0) / 2.0)
+        if self.control in ("velocity", "both"):
+            a_v = a[-1]
+            v = self.v_range[0] + (self.v_range[1] - self.v_range[0]) * (a_v + 1.0) / 2.0
+        return float(K), float(v)
+
+    def config_vector(self) -> np.ndarray:
+        """The float64 constants the kernels read (indices ``C_*``)."""
+        p = self.params
+        c = np.zeros(CONFIG_LEN)
+        c[C_K_MIN], c[C_K_MAX] = self.K_range
+        c[C_V_MIN], c[C_V_MAX] = self.v_range
+        c[C_K_FIXED], c[C_V_FIXED] = p.K, p.v
+        c[C_DECISION_TIME] = self.decision_time
+        c[C_MAX_DU] = self.max_compression_per_step
+        c[C_FORCE_SCALE] = self.force_scale
+        # A slip D moves the stop's force by K*D; measured in force units at the scene's own K.
+        c[C_SLIP_SCALE] = p.K / self.force_scale
+        c[C_W_FORCE:C_W_PROGRESS + 1] = self.reward_weights
+        c[C_V_REF] = p.v if p.v > 0 else 1.0
+        c[C_CONTROL] = CONTROLS.index(self.control)
+        c[C_MAX_SUBSTEPS] = self.max_substeps
+        c[C_TERMINATE_SPANNING] = float(self.terminate_on_spanning)
+        c[C_K0], c[C_THETA_LOW], c[C_THETA_SPAN] = p.k0, p.theta_low, p.theta_span
+        c[C_DEPTH_SUM], c[C_F0] = p.depth_sum, p.ambient_force
+        c[C_REBASE_AT] = 8.0 * (p.theta_low + p.theta_span)
+        c[C_EXACT] = float(p.exact)
+        c[C_N_SPRINGS] = p.n_springs
+        c[C_BURN_IN] = self.burn_in
+        return c
+
+
+def _check_range(name: str, value: Any, low: float, high: float, *, open_low: bool) -> tuple[float, float]:
+    if (not isinstance(value, (tuple, list)) or len(value) != 2
+            or not all(isinstance(x, numbers.Real) and not isinstance(x, bool) for x in value)):
+        raise ValueError(f"{name} must be a pair (low, high) of real numbers; got {value!r}")
+    lo = _check_real(f"{name}[0]", value[0], low, high, low_open=open_low)
+    hi = _check_real(f"{name}[1]", value[1], low, high, low_open=open_low)
+    if not lo <= hi:
+        raise ValueError(f"{name} must satisfy low <= high; got {value!r}")
+    return (lo, hi)
+
+
+def substeps(config: TaskConfig, K: float, v: float) -> int:
+    """Sub-steps per decision so that ``dU <= max_compression_per_step`` (Python mirror of the kernel)."""
+    p = config.params
+    denominator = p.k_t + K if p.exact else p.k_t
+    total = K * v * config.decision_time / denominator
+    return max(1, min(config.max_substeps, math.ceil(total / config.max_compression_per_step)))

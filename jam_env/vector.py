@@ -1,0 +1,150 @@
+"""``JamDragVectorEnv``: ``num_envs`` copies of ``JamDrag-v0`` stepped in one compiled call."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from . import batch
+from .env import check_action, make_spaces
+from .physics.kernels_common import STAT_NAMES
+from .physics.params import _check_int
+from .physics.rng import seed_key
+from .task import REWARD_TERMS, TaskConfig
+
+MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
+
+
+class JamDragVectorEnv(gym.vector.VectorEnv):
+    """Native vector version of ``JamDragEnv`` (same keyword arguments).
+
+    All sub-environments advance in one numba call (parallel over envs).  It
+    uses next-step autoreset (``metadata["autoreset_mode"]``): the step after an
+    episode ends resets that sub-environment, ignores its action and returns
+    reward 0.  Each sub-environment has its own ``np_random``; ``reset(seed=s)``
+    seeds sub-environment ``i`` with ``s + i``, as ``SyncVectorEnv`` does, so
+    ``make_vec(num_envs=1)`` and ``make`` give identical trajectories.
+
+    Args:
+        num_envs: number of sub-environments.
+        max_episode_steps: truncation after this many decisions (None: never).
+        render_mode: None or ``"rgb_array"`` (frames of every sub-environment).
+        **kwargs: task arguments of ``JamDragEnv``.
+
+    ``infos`` holds per-env arrays: ``force``, ``mean_force``, ``K``, ``v``,
+    ``substeps``, ``reward_<term>`` and ``avalanche_<stat>``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP, "render_fps": 30}
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
+                 render_mode: str | None = None, **kwargs: Any) -> None:
+        self.num_envs = _check_int("num_envs", num_envs, 1, 1 << 20)
+        if max_episode_steps is not None:
+            max_episode_steps = _check_int("max_episode_steps", max_episode_steps, 1, 1 << 62)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env; got {render_mode!r}")
+        try:
+            self.config = TaskConfig.from_kwargs(**kwargs)
+        except TypeError as err:
+            raise ValueError(f"JamDragVectorEnv: {err}") from None
+        self.max_episode_steps = max_episode_steps
+        self.render_mode = render_mode
+        self.single_action_space, self.single_observation_space = make_spaces(self.config)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._batch = batch.DragBatch(self.config, self.num_envs)
+        self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._has_reset = False
+        self._zero_actions = np.zeros((self.num_envs, self.config.action_dim))
+        self._renderers = None
+        if render_mode is not None:
+            from .render import Renderer
+
+            self._renderers = [Renderer(self.config) for _ in range(self.num_envs)]
+
+    # ------------------------------------------------------------------ API
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset all sub-environments, or those in ``options["reset_mask"]``."""
+        mask = np.ones(self.num_envs, dtype=np.bool_)
+        if options and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"], dtype=np.bool_)
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},); got {mask.shape}")
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds; got {len(seeds)}")
+            for i, s in enumerate(seeds):
+                if mask[i]:
+                    self._rngs[i] = seeding.np_random(s)[0]
+        self._run(self._zero_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8))
+        self._elapsed[mask] = 0
+        self._autoreset[mask] = False
+        self._has_reset = True
+        return self._batch.obs.astype(np.float32), self._infos(mask)
+
+    def step(self, actions):
+        if not self._has_reset:
+            raise RuntimeError("JamDragVectorEnv.step() called before reset(); call reset() first")
+        a = check_action(actions, (self.num_envs, self.config.action_dim), name="actions")
+        resetting = self._autoreset.copy()
+        self._run(a, np.where(resetting, MODE_RESET, MODE_STEP).astype(np.int8))
+        b = self._batch
+        self._elapsed += 1
+        self._elapsed[resetting] = 0
+        terminated = b.terminated.copy()
+        if self.max_episode_steps is not None:
+            truncated = (self._elapsed >= self.max_episode_steps) & ~resetting
+        else:
+            truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        self._autoreset = terminated | truncated
+        if self._renderers is not None:
+            for e in range(self.num_envs):
+                if resetting[e]:
+                    self._renderers[e].reset(b, e)
+                else:
+                    self._renderers[e].record(b, e)
+        return b.obs.astype(np.float32), b.rewards.copy(), terminated, truncated, self._infos(~resetting)
+
+    def render(self):
+        if self._renderers is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        return tuple(r.frame(self._batch, e) for e, r in enumerate(self._renderers))
+
+    # ------------------------------------------------------------ helpers
+    def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
+        b = self._batch
+        phases = np.zeros(self.num_envs)
+        resetting = mode == MODE_RESET
+        for e in np.flatnonzero(resetting):
+            rng = self._rngs[e]
+            b.keys[e] = np.uint64(seed_key(np.uint64(int(rng.integers(0, 2**63)))))
+            phases[e] = rng.random()
+        batch.batch_step(b.fbuf, b.ibuf, b.jdepth, b.keys, b.cfg, actions, mode, phases, b.hist,
+                         b.obs, b.rewards, b.terms, b.out, b.terminated)
+        if self._renderers is not None:
+            for e in np.flatnonzero(resetting):
+                self._renderers[e].reset(b, e)
+
+    def _infos(self, mask: np.ndarray) -> dict[str, np.ndarray]:
+        out = self._batch.out
+        infos: dict[str, np.ndarray] = {
+            "force": out[:, batch.OUT_FORCE].copy(), "mean_force": out[:, batch.OUT_MEAN_FORCE].copy(),
+            "K": out[:, batch.OUT_K].copy(), "v": out[:, batch.OUT_V].copy(),
+            "substeps": out[:, batch.OUT_SUBSTEPS].astype(np.int64)}
+        for i, name in enumerate(REWARD_TERMS):
+            infos[f"reward_{name}"] = self._batch.terms[:, i].copy()
+        for i, name in enumerate(STAT_NAMES):
+            infos[f"avalanche_{name}"] = out[:, batch.OUT_STATS + i].copy()
+        for key in list(infos):
+            infos[f"_{key}"] = mask.copy()
+        return infos
