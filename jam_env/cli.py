@@ -1,0 +1,155 @@
+"""Command line: ``python -m jam_env <subcommand> ...`` (also installed as ``jam-env``).
+
+Subcommands live in a registry.  To add one, write a function that adds its
+arguments to a parser and a function that runs it, and register them::
+
+    @subcommand("mything", help="one line for --help")
+    def _mything_args(parser):
+        parser.add_argument("--n", type=int, default=1)
+        return _mything_run          # called with the parsed args; returns an exit code
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+Runner = Callable[[argparse.Namespace], int]
+#: name -> (one-line help, function that configures the parser and returns the runner)
+SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], Runner]]] = {}
+
+
+def subcommand(name: str, help: str) -> Callable:
+    """Register ``configure(parser) -> runner`` as subcommand ``name``."""
+    def wrap(configure: Callable[[argparse.ArgumentParser], Runner]):
+        if name in SUBCOMMANDS:
+            raise ValueError(f"subcommand {name!r} is registered twice")
+        SUBCOMMANDS[name] = (help, configure)
+        return configure
+    return wrap
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+# ------------------------------------------------------------------ reproduce
+@subcommand("reproduce", help="reproduce the paper's Figs. 2-3 and check every claim")
+def _reproduce_args(parser: argparse.ArgumentParser) -> Runner:
+    parser.description = ("Run the experiments behind Figs. 2a-e and 3a-b of Kahng et al. (2001), save one "
+                          "PNG per figure and DIR/results.json, and print the claims table.")
+    parser.add_argument("--out", type=Path, default=Path("runs/reproduce"), metavar="DIR",
+                        help="output directory (default: %(default)s)")
+    parser.add_argument("--quick", action="store_true", help="small samples (for tests, < 20 s)")
+    parser.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                        help="worker processes (default: all cores)")
+    parser.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
+                        help="where sweeps run (default: %(default)s; dask needs the 'dask' extra)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="Dask scheduler address (with --executor dask; default: a local cluster)")
+    parser.add_argument("--no-figures", action="store_true", help="skip the PNGs")
+    return _reproduce_run
+
+
+def _reproduce_run(args: argparse.Namespace) -> int:
+    from .analysis.executors import make_executor
+    from .reproduce import print_report, reproduce
+
+    if args.scheduler and args.executor != "dask":
+        raise SystemExit("error: --scheduler needs --executor dask")
+    executor = make_executor(args.executor, workers=args.workers, address=args.scheduler)
+    try:
+        doc = reproduce(args.out, quick=args.quick, executor=executor, figures=not args.no_figures)
+    finally:
+        close = getattr(executor, "close", None)
+        if close:
+            close()
+    print_report(doc)
+    print(f"results: {args.out / 'results.json'}")
+    return 0
+
+
+# ----------------------------------------------------------------------- demo
+@subcommand("demo", help="a short paper-scene run: summary and DIR/sawtooth.png")
+def _demo_args(parser: argparse.ArgumentParser) -> Runner:
+    parser.description = ("Simulate the paper's scene (f0=g0=0.5, g1=0.7, K=k0=v=dt=1, d=1), print the mean "
+                          "force, the sawtooth period and avalanche counts, and save DIR/sawtooth.png.")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--H", type=positive_int, default=1000, help="depth in cells (default: %(default)s)")
+    parser.add_argument("--d", type=positive_int, default=1, help="width in cells (default: %(default)s)")
+    parser.add_argument("--steps", type=positive_int, default=None,
+                        help="steps to simulate (default: about 8 sawtooth cycles)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    return _demo_run
+
+
+def _demo_run(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .analysis.observables import mean_estimate, spanning_steps
+    from .physics import DragParams, simulate
+
+    try:
+        params = DragParams.paper(H=args.H, d=args.d)
+        steps = args.steps or int(3 * params.period_estimate())
+        every = max(1, steps // 20000)
+        run = simulate(params, steps, seed=args.seed, force_every=every)
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
+    drops = spanning_steps(run.avalanches, params.n_springs)
+    period = mean_estimate(np.diff(drops))
+    st = run.stats
+    print(f"scene: d={params.d}, H={params.H}, {steps} steps (dt={params.dt:g}), seed {args.seed}")
+    print(f"mean force F = {st['force_sum'] / st['steps']:.6g}  (ambient {params.ambient_force:.6g}, "
+          f"max {st['force_max']:.6g})")
+    if period.n:
+        print(f"sawtooth period T = {period.value:.6g} ± {period.stderr:.2g} steps over {period.n} cycles "
+              f"(eq. 4 estimate {params.period_estimate():.6g})")
+    else:
+        print("sawtooth period: fewer than two system-spanning avalanches; run more --steps")
+    print(f"avalanches: {int(st['avalanches'])} ({int(st['spanning'])} system-spanning), "
+          f"{int(st['resets'])} spring resets, largest non-spanning size "
+          f"{int(run.avalanches['size'][run.avalanches['size'] < params.n_springs].max(initial=0))}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.plot(run.force_steps * params.dt, run.force, lw=0.7)
+    ax.set(xlabel="t", ylabel="F(t)", title=f"Drag force, d={params.d}, H={params.H} (cf. Fig. 2b)")
+    fig.tight_layout()
+    path = args.out / "sawtooth.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f"figure: {path}")
+    return 0
+
+
+# ----------------------------------------------------------------------- main
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m jam_env",
+                                     description="JamDrag: the Kahng et al. (2001) granular drag model.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, (help_text, configure) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_run=configure(p))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args._run(args) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
