@@ -389,6 +389,7 @@ def save_figures(figs: dict[str, Any], out: dict[str, Any], outdir: Path) -> lis
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     paths = []
 
@@ -440,6 +441,7 @@ def save_figures(figs: dict[str, Any], out: dict[str, Any], outdir: Path) -> lis
         ins.loglog([x["H"] for x in sel], [x["TK_over_d"] for x in sel], m, mfc="none", ms=3)
     ps = out["period_slope"]
     ins.loglog(hh, np.exp(ps["intercept"]) * hh ** ps["value"], "k:", lw=0.8)
+    ins.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ins.set_title(f"TK/d vs H, slope {ps['value']:.3f}", fontsize=7)
     ins.tick_params(labelsize=6)
     save(fig, "fig2e_power_spectrum.png")

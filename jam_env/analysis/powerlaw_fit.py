@@ -77,7 +77,8 @@ def fit_power_law(sizes: Sequence[int] | np.ndarray, xmin: int | tuple[int, int]
             pl = fit.power_law
             R, p = fit.distribution_compare("power_law", "exponential", normalized_ratio=True)
             rate = float(fit.exponential.Lambda)
-    return PowerLawFit(tau=float(pl.alpha), stderr=float(pl.sigma), xmin=int(fit.xmin),
+            err = float(pl.standard_err if hasattr(type(pl), "standard_err") else pl.sigma)
+    return PowerLawFit(tau=float(pl.alpha), stderr=err, xmin=int(fit.xmin),
                        n_tail=int(fit.n_tail), n=int(s.size), ks_distance=float(pl.D),
                        R=float(R), p=float(p), exp_rate=rate)
 
