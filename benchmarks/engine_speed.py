@@ -52,7 +52,7 @@ def main(argv=None):
         print(f"{engine:<10} {label:<28} {n_steps:>12d} {seconds:>9.3f} {n_steps / seconds:>12.3e} "
               f"{1e9 * seconds / max(resets, 1):>9.1f} {spanning:>7.0f}")
     ref_rate = rows[0][2] / rows[0][3]
-    for engine, label, n_steps, seconds, *_ in rows[1:]:
+    for _engine, label, n_steps, seconds, *_ in rows[1:]:
         print(f"speed-up of fast ({label}) over reference: {n_steps / seconds / ref_rate:,.0f}x")
 
 

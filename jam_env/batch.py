@@ -264,7 +264,7 @@ class DragBatch:
         self.ibuf = np.zeros((num_envs, 3 + 3 * n), dtype=np.int64)
         self.keys = np.zeros(num_envs, dtype=np.uint64)
         self.hist = np.zeros((num_envs, config.history_length))
-        self.obs = np.zeros((num_envs, config.obs_dim), dtype=np.float64)
+        self.obs = np.zeros((num_envs, config.obs_dim), dtype=np.float32)
         self.terms = np.zeros((num_envs, N_TERMS))
         self.out = np.zeros((num_envs, OUT_LEN))
         self.rewards = np.zeros(num_envs)

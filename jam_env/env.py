@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -29,6 +30,9 @@ def make_spaces(config: TaskConfig) -> tuple[spaces.Box, spaces.Box]:
 
 def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
     """The action as float64 of ``shape``; ``ValueError`` for NaN/inf or a wrong shape/dtype."""
+    if (type(action) is np.ndarray and action.shape == shape and action.dtype.kind == "f"
+            and len(shape) == 1 and all(map(math.isfinite, action.tolist()))):
+        return action  # the common case, without numpy calls on a tiny array
     array = np.asarray(action)
     if array.dtype.kind not in "fiu" or array.dtype == np.bool_:
         raise ValueError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
@@ -43,14 +47,16 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
     return array
 
 
+_STAT_KEYS = tuple(f"avalanche_{name}" for name in STAT_NAMES)
+
+
 def step_info(b: batch.DragBatch, e: int) -> dict[str, Any]:
-    """The info dict of env ``e`` after a decision."""
-    out = b.out[e]
-    stats = out[batch.OUT_STATS:]
+    """The info dict of env ``e`` after a decision (plain Python floats)."""
+    out = b.out[e].tolist()
     info = {"force": out[batch.OUT_FORCE], "mean_force": out[batch.OUT_MEAN_FORCE],
             "K": out[batch.OUT_K], "v": out[batch.OUT_V], "substeps": int(out[batch.OUT_SUBSTEPS]),
-            "reward_terms": {name: b.terms[e, i] for i, name in enumerate(REWARD_TERMS)}}
-    info.update({f"avalanche_{name}": stats[i] for i, name in enumerate(STAT_NAMES)})
+            "reward_terms": dict(zip(REWARD_TERMS, b.terms[e].tolist()))}
+    info.update(zip(_STAT_KEYS, out[batch.OUT_STATS:]))
     return info
 
 
@@ -176,21 +182,20 @@ class JamDragEnv(gym.Env):
         self._has_reset = True
         if self._renderer is not None:
             self._renderer.reset(b, 0)
-        return b.obs[0].astype(np.float32), self._reset_info()
+        return b.obs[0].copy(), self._reset_info()
 
     def step(self, action):
         if not self._has_reset:
             raise RuntimeError("JamDragEnv.step() called before reset(); call reset() first")
-        a = check_action(action, self._action_shape)
+        a = check_action(action, self._action_shape).tolist()
         b = self._batch
-        a1 = a[1] if a.shape[0] > 1 else 0.0
-        reward, terminated = batch.single_step(b.fbuf, b.ibuf, b.jdepth, self._key, b.cfg, a[0], a1,
-                                               b.hist, b.obs, b.terms, b.out)
+        reward, terminated = batch.single_step(b.fbuf, b.ibuf, b.jdepth, self._key, b.cfg, a[0],
+                                               a[1] if len(a) > 1 else 0.0, b.hist, b.obs, b.terms, b.out)
         if self._renderer is not None:
             self._renderer.record(b, 0)
             if self.render_mode == "human":
                 self.render()
-        return b.obs[0].astype(np.float32), float(reward), bool(terminated), False, step_info(b, 0)
+        return b.obs[0].copy(), reward, terminated, False, step_info(b, 0)
 
     def render(self):
         if self.render_mode is None:

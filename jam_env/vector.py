@@ -89,7 +89,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         self._elapsed[mask] = 0
         self._autoreset[mask] = False
         self._has_reset = True
-        return self._batch.obs.astype(np.float32), self._infos(mask)
+        return self._batch.obs.copy(), self._infos(mask)
 
     def step(self, actions):
         if not self._has_reset:
@@ -112,7 +112,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                     self._renderers[e].reset(b, e)
                 else:
                     self._renderers[e].record(b, e)
-        return b.obs.astype(np.float32), b.rewards.copy(), terminated, truncated, self._infos(~resetting)
+        return b.obs.copy(), b.rewards.copy(), terminated, truncated, self._infos(~resetting)
 
     def render(self):
         if self._renderers is None:
