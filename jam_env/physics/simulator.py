@@ -17,7 +17,9 @@ import numpy as np
 from . import fast, reference
 from .kernels_common import STAT_FORCE_MAX, STAT_NAMES, new_stats
 from .params import DragParams, _check_int, _check_real
-from .rng import seed_key
+from .rng import counter_uniform_array, seed_key
+
+_EPS = float(np.finfo(np.float64).eps)
 
 ENGINES = ("fast", "reference")
 STATE_FORMAT = "jam_env.Simulator"
@@ -111,6 +113,13 @@ class _ReferenceEngine:
             raise ValueError("state: forces and thresholds must be finite")
         if np.any(self.f >= self.g):
             raise ValueError("state: every spring must be below its threshold between steps")
+        p, j = self.params, self.jdepth
+        if np.any(self.f < p.f0 * j):
+            raise ValueError("state: f must be at least the ambient force f0*j of each spring")
+        u = counter_uniform_array(self.key, np.arange(p.n_springs, dtype=np.int64), self.rcount)
+        if np.any(np.abs(self.g - (p.g0 * j + (p.g1 - p.g0) * j * u)) > 4 * _EPS * p.g1 * j):
+            raise ValueError("state: thresholds g do not match the draws for this seed and the reset "
+                             "counts rcount (corrupt, or saved under another seed)")
 
 
 class _FastEngine:
@@ -187,6 +196,22 @@ class _FastEngine:
             raise ValueError(f"state: theta must lie in [{lo:g}, {hi:g}]")
         if self.heap_key[0] <= self._u():
             raise ValueError("state: every spring must be below its threshold between steps")
+        u = counter_uniform_array(self.key, np.arange(n, dtype=np.int64), self.rcount)
+        if np.any(np.abs(self.theta - (lo + p.theta_span * u)) > 4 * _EPS * hi):
+            raise ValueError("state: theta does not match the draws for this seed and the reset counts "
+                             "rcount (corrupt, or saved under another seed)")
+        U = self._u()
+        # R and heap_key are shifted together by every rebase: a few roundings at most.
+        tol = 64 * _EPS * max(abs(U), float(np.max(np.abs(self.R))), hi)
+        if np.any(self.R > U + tol):
+            raise ValueError("state: R must not exceed the current compression U (negative compression)")
+        if np.any(np.abs(self.heap_key - (self.R[self.heap_idx] + self.theta[self.heap_idx])) > tol):
+            raise ValueError("state: heap_key must equal R + theta of the spring it indexes")
+        if self.fstate[fast.F_P_MAX] < np.max(self.heap_key):
+            raise ValueError("state: fstate P_max must bound every heap_key")
+        force, exact = self.force(), self.force_exact()
+        if not abs(force - exact) <= 1e-6 * max(abs(force), abs(exact)):
+            raise ValueError(f"state: the kept force {force!r} does not match the springs ({exact!r})")
 
 
 _ENGINE_CLASSES = {"fast": _FastEngine, "reference": _ReferenceEngine}
@@ -339,6 +364,10 @@ class Simulator:
         params_dict = state["params"]
         if not isinstance(params_dict, dict):
             raise ValueError("state['params'] must be a dict of DragParams fields")
+        fields = {f.name for f in dataclasses.fields(DragParams)}
+        if set(params_dict) != fields:
+            raise ValueError(f"state['params'] must hold exactly the DragParams fields; missing "
+                             f"{sorted(fields - set(params_dict))}, unknown {sorted(set(params_dict) - fields)}")
         try:
             params = DragParams(**params_dict)
         except TypeError as err:
@@ -353,7 +382,10 @@ class Simulator:
             raise ValueError(f"state['arrays'] must hold exactly {sorted(sim._state.array_specs)}")
         for name, dtype in sim._state.array_specs.items():
             target = getattr(sim._state, name)
-            value = np.asarray(arrays[name])
+            try:
+                value = np.asarray(arrays[name])
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"state['arrays'][{name!r}] is not an array: {err}") from None
             if value.shape != target.shape or value.dtype != dtype:
                 raise ValueError(f"state['arrays'][{name!r}] must have shape {target.shape} and "
                                  f"dtype {np.dtype(dtype)}; got {value.shape} {value.dtype}")
