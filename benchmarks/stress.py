@@ -6,8 +6,8 @@ Three areas, each a list of checks that either pass or are reported as failures:
   avalanche, ``s == N``) of a small scene (d=1, H=100) and of the paper's
   d=1, H=1000 scene, advanced in chunks.  At every chunk end (a checkpoint) the
   incrementally kept force must equal ``force_exact()`` to 1e-9 relative, every
-  spring must be below its failure compression, and the avalanche records must
-  be sane.  The period and the mean force are compared across deciles of the
+  spring must be below its failure compression, the saved state must load
+  again, and the avalanche records must be sane.  The period and the mean force are compared across deciles of the
   run with a one-way ANOVA on batch means (stationary: p >= 1e-3).
 * **Extremes.** A grid over orders of magnitude in K, k0, H, d, v*dt and
   g1 - g0 (one factor at a time around d=1, H=100, plus corners).  Each cell
@@ -59,8 +59,9 @@ BASE = dict(d=1, H=100, f0=0.5, g0=0.5, g1=0.7, K=1.0, k0=1.0, v=1.0, dt=1.0, ex
 class Checker:
     """Accumulates invariant checks on one simulator: failures, worst drift, counts."""
 
-    def __init__(self, sim: Simulator) -> None:
+    def __init__(self, sim: Simulator, roundtrip: bool = True) -> None:
         self.sim = sim
+        self.roundtrip = roundtrip
         self.failures: list[str] = []
         self.worst_drift = 0.0
         self.non_finite = 0
@@ -121,6 +122,13 @@ class Checker:
             self.fail("non-finite compression")
         elif not np.all(x < theta):
             self.fail(f"a spring at or above its failure compression at step {sim.step_count}")
+        if self.roundtrip:  # the saved state of a healthy run must load (and is validated on load)
+            try:
+                clone = Simulator.from_state(sim.get_state())
+                if clone.force != force or clone.step_count != sim.step_count:
+                    self.fail("restored state differs")
+            except ValueError as err:
+                self.fail(f"saved state rejected at step {sim.step_count}: {err}")
         return drift
 
 
