@@ -1,0 +1,284 @@
+"""Baseline controllers for ``JamDrag-v0``: constants, a sweep over them, and a threshold feedback rule.
+
+Every controller maps a batch of observations ``(n, obs_dim)`` to a batch of
+actions ``(n, action_dim)`` in [-1, 1].  ``run_episodes`` plays whole episodes
+on the native vector env and returns per-episode statistics; the sweep and the
+rule tuning use it on *training* seeds (``TRAIN_SEED``), evaluation uses
+held-out seeds (see ``agents.evaluate``).
+
+    python -m agents.baselines --control stiffness --episodes 8
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import jam_env
+from jam_env.task import TaskConfig
+
+#: Seeds of the sweeps and rule tuning (PPO trains on ``--seed`` streams, below 10**6).
+TRAIN_SEED = 10_000
+#: First held-out evaluation seed; nothing trains or tunes on seeds at or above it.
+EVAL_SEED = 1_000_000_000
+
+
+# ------------------------------------------------------------------ controllers
+class Controller:
+    """Base class: ``__call__(obs) -> actions`` for a batch; ``reset(seed)`` before an evaluation."""
+
+    name = "controller"
+
+    def reset(self, seed: int | None = None) -> None:  # noqa: B027 - optional hook
+        pass
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name}
+
+
+@dataclass
+class ConstantController(Controller):
+    """The same action every decision: a fixed K, a fixed v, or both (``action`` in [-1, 1]^dim)."""
+
+    action: Sequence[float]
+    name: str = "constant"
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        a = np.asarray(self.action, dtype=np.float64).reshape(1, -1)
+        return np.repeat(a, obs.shape[0], axis=0)
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "action": [float(x) for x in self.action]}
+
+
+@dataclass
+class ThresholdController(Controller):
+    """Bang-bang feedback on the latest normalised force ``obs[history_length - 1]``.
+
+    ``high`` while the force is above ``threshold``, ``low`` below it.  Under
+    stiffness control ``high = +1`` stiffens the stop (K = K_max) and ``low = -1``
+    relaxes it; under velocity control it pulls fast at high force and slowly at
+    low force.
+    """
+
+    threshold: float
+    low: Sequence[float]
+    high: Sequence[float]
+    force_index: int = 15
+    name: str = "threshold rule"
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        above = obs[:, self.force_index:self.force_index + 1] > self.threshold
+        return np.where(above, np.asarray(self.high, dtype=np.float64)[None, :],
+                        np.asarray(self.low, dtype=np.float64)[None, :])
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "threshold": float(self.threshold), "low": [float(x) for x in self.low],
+                "high": [float(x) for x in self.high], "force_index": self.force_index}
+
+
+@dataclass
+class RandomController(Controller):
+    """Uniform random actions in [-1, 1]^dim, reproducible from ``reset(seed)``."""
+
+    action_dim: int
+    name: str = "random"
+    _rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0), repr=False)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self._rng.uniform(-1.0, 1.0, size=(obs.shape[0], self.action_dim))
+
+
+# ---------------------------------------------------------------- episodes
+@dataclass
+class EpisodeStats:
+    """Per-episode arrays (length = number of episodes) and one force trace."""
+
+    returns: np.ndarray
+    progress: np.ndarray          # medium's advance, sum of v * decision_time
+    slip_max: np.ndarray          # largest cylinder slip D of the episode
+    mean_force: np.ndarray        # time-averaged normalised excess force (F - F0)/F_scale
+    spanning: np.ndarray          # system-spanning avalanches (size s = N, every spring fails)
+    terms: dict[str, np.ndarray]  # summed unweighted reward terms
+    force_trace: np.ndarray       # normalised force at each decision end of the first episode
+    K_trace: np.ndarray
+    v_trace: np.ndarray
+
+
+def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs: int = 16,
+                 max_episode_steps: int = jam_env.MAX_EPISODE_STEPS,
+                 progress_bar: Any = None,
+                 **env_kwargs: Any) -> EpisodeStats:
+    """Play ``n_episodes`` full episodes; episode ``i`` uses seed ``seed + i`` (deterministic)."""
+    config = TaskConfig.from_kwargs(**env_kwargs)
+    out: dict[str, list[np.ndarray]] = {k: [] for k in (
+        "returns", "progress", "slip_max", "mean_force", "spanning")}
+    terms: dict[str, list[np.ndarray]] = {t: [] for t in jam_env.REWARD_TERMS}
+    traces: dict[str, list[float]] = {"force": [], "K": [], "v": []}
+    controller.reset(seed)
+    for start in range(0, n_episodes, num_envs):
+        n = min(num_envs, n_episodes - start)
+        env = jam_env.JamDragVectorEnv(n, max_episode_steps=max_episode_steps, **env_kwargs)
+        obs, _ = env.reset(seed=seed + start)
+        ret = np.zeros(n)
+        prog = np.zeros(n)
+        smax = np.zeros(n)
+        span = np.zeros(n)
+        tsum = {t: np.zeros(n) for t in jam_env.REWARD_TERMS}
+        for _ in range(max_episode_steps):
+            actions = np.clip(np.asarray(controller(obs), dtype=np.float64), -1.0, 1.0)
+            obs, rewards, _terminated, _truncated, info = env.step(actions.reshape(n, -1))
+            ret += rewards
+            prog += info["v"] * config.decision_time
+            smax = np.maximum(smax, info["avalanche_slip_max"])
+            span += info["avalanche_spanning"]
+            for t in jam_env.REWARD_TERMS:
+                tsum[t] += info[f"reward_{t}"]
+            if start == 0:
+                traces["force"].append(float(info["force"][0]))
+                traces["K"].append(float(info["K"][0]))
+                traces["v"].append(float(info["v"][0]))
+            if progress_bar is not None:
+                progress_bar.update(n)
+        env.close()
+        out["returns"].append(ret)
+        out["progress"].append(prog)
+        out["slip_max"].append(smax)
+        # The force term is minus the time-averaged normalised excess force (F - F0)/F_scale.
+        out["mean_force"].append(-tsum["force"] / max_episode_steps)
+        out["spanning"].append(span)
+        for t in jam_env.REWARD_TERMS:
+            terms[t].append(tsum[t])
+    cat = {k: np.concatenate(v) for k, v in out.items()}
+    return EpisodeStats(returns=cat["returns"], progress=cat["progress"], slip_max=cat["slip_max"],
+                        mean_force=cat["mean_force"], spanning=cat["spanning"],
+                        terms={t: np.concatenate(v) for t, v in terms.items()},
+                        force_trace=np.array(traces["force"]), K_trace=np.array(traces["K"]),
+                        v_trace=np.array(traces["v"]))
+
+
+# ------------------------------------------------------------------- sweeps
+def grid_search(score: Callable[[Any], float], candidates: Sequence[Any]) -> tuple[Any, float, list[float]]:
+    """The candidate of highest ``score`` (first one on ties), its score, and all scores."""
+    scores = [float(score(c)) for c in candidates]
+    best = int(np.argmax(scores))
+    return candidates[best], scores[best], scores
+
+
+def action_grid(action_dim: int, points: int = 9) -> list[tuple[float, ...]]:
+    """A regular grid over [-1, 1]^action_dim (``points`` per axis)."""
+    axis = np.linspace(-1.0, 1.0, points)
+    return [tuple(float(x) for x in p) for p in itertools.product(axis, repeat=action_dim)]
+
+
+def sweep_constant(*, n_episodes: int = 8, points: int = 9, seed: int = TRAIN_SEED, num_envs: int = 16,
+                   max_episode_steps: int = jam_env.MAX_EPISODE_STEPS, verbose: bool = False,
+                   **env_kwargs: Any) -> dict[str, Any]:
+    """Best constant action over a grid, by mean return on training seeds."""
+    dim = TaskConfig.from_kwargs(**env_kwargs).action_dim
+    grid = action_grid(dim, points)
+
+    def score(action):
+        stats = run_episodes(ConstantController(action), n_episodes=n_episodes, seed=seed, num_envs=num_envs,
+                             max_episode_steps=max_episode_steps, **env_kwargs)
+        if verbose:
+            print(f"  constant {action}: return {stats.returns.mean():.2f}", flush=True)
+        return stats.returns.mean()
+
+    best, best_score, scores = grid_search(score, grid)
+    return {"action": list(best), "return": best_score, "grid": [list(g) for g in grid], "scores": scores}
+
+
+def tune_threshold_rule(*, n_episodes: int = 8, thresholds: Sequence[float] | None = None,
+                        lows: Sequence[float] | None = None, seed: int = TRAIN_SEED, num_envs: int = 16,
+                        max_episode_steps: int = jam_env.MAX_EPISODE_STEPS, verbose: bool = False,
+                        **env_kwargs: Any) -> dict[str, Any]:
+    """Tune ``ThresholdController`` (threshold, low action; high = +1) on training seeds.
+
+    With ``control="both"`` the rule acts on both controls together.
+    """
+    config = TaskConfig.from_kwargs(**env_kwargs)
+    dim = config.action_dim
+    index = config.history_length - 1
+    if thresholds is None:
+        thresholds = np.round(np.linspace(0.1, 0.8, 8), 3)
+    if lows is None:
+        lows = [-1.0] if config.control == "stiffness" else [-1.0, -0.5, 0.0]
+    candidates = [(float(t), float(lo)) for t in thresholds for lo in lows]
+
+    def make(c):
+        return ThresholdController(c[0], low=[c[1]] * dim, high=[1.0] * dim, force_index=index)
+
+    def score(c):
+        stats = run_episodes(make(c), n_episodes=n_episodes, seed=seed, num_envs=num_envs,
+                             max_episode_steps=max_episode_steps, **env_kwargs)
+        if verbose:
+            print(f"  rule threshold={c[0]} low={c[1]}: return {stats.returns.mean():.2f}", flush=True)
+        return stats.returns.mean()
+
+    best, best_score, scores = grid_search(score, candidates)
+    return {"threshold": best[0], "low": [best[1]] * dim, "high": [1.0] * dim, "force_index": index,
+            "return": best_score, "candidates": [list(c) for c in candidates], "scores": scores}
+
+
+def controller_from_dict(d: dict[str, Any]) -> Controller:
+    """Rebuild a constant or threshold controller from ``describe()``/sweep output."""
+    if "threshold" in d:
+        return ThresholdController(d["threshold"], low=d["low"], high=d["high"],
+                                   force_index=d.get("force_index", 15))
+    return ConstantController(d["action"])
+
+
+def parse_env_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to env kwargs; values parsed as JSON when possible (``decision_time=5``)."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise SystemExit(f"--env-kwarg expects KEY=VALUE; got {item!r}")
+        key, value = item.split("=", 1)
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+        if isinstance(out[key], list):
+            out[key] = tuple(out[key])
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.baselines", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--control", default="stiffness", choices=jam_env.CONTROLS)
+    parser.add_argument("--episodes", type=int, default=8, help="training-seed episodes per candidate")
+    parser.add_argument("--points", type=int, default=9, help="grid points per action axis")
+    parser.add_argument("--seed", type=int, default=TRAIN_SEED, help="first training seed")
+    parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                        help="env keyword override, JSON value (repeatable)")
+    parser.add_argument("--json", default=None, help="write the sweep results here")
+    args = parser.parse_args(argv)
+    env_kwargs = {"control": args.control, **parse_env_overrides(args.env_kwarg)}
+    print(f"constant sweep ({args.control}):")
+    const = sweep_constant(n_episodes=args.episodes, points=args.points, seed=args.seed, verbose=True, **env_kwargs)
+    print(f"best constant action {const['action']}: return {const['return']:.2f}")
+    print("threshold rule tuning:")
+    rule = tune_threshold_rule(n_episodes=args.episodes, seed=args.seed, verbose=True, **env_kwargs)
+    print(f"best rule threshold={rule['threshold']} low={rule['low']}: return {rule['return']:.2f}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"env_kwargs": env_kwargs, "constant": const, "rule": rule}, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

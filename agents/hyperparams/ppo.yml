@@ -1,0 +1,19 @@
+# PPO hyperparameters for JamDrag-v0 (rl-baselines3-zoo layout: keyed by env id).
+# `env_kwargs` are passed to the env; command-line overrides win.
+JamDrag-v0:
+  n_envs: 16
+  n_timesteps: !!float 2e5
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  n_steps: 128
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
+  env_kwargs: {}

@@ -1,0 +1,107 @@
+"""The main job: train PPO for each control mode, tune the baselines, evaluate, and report.
+
+For every ``--control`` (default: stiffness and velocity) it trains PPO with the
+default budget, sweeps the constant settings and tunes the threshold rule on
+training seeds, evaluates all controllers on held-out seeds, prints the
+Markdown table and writes into ``--out``:
+
+* ``results.md`` and ``results.json`` (all numbers, including the baselines' settings);
+* ``forces_<control>.png``: force traces under each controller over one episode;
+* ``ppo_<control>/``: the model, normaliser, checkpoints and ``learning_curve.png``.
+
+    python -m agents.main --out runs/main
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import jam_env
+
+from .baselines import TRAIN_SEED, parse_env_overrides, sweep_constant, tune_threshold_rule
+from .evaluate import EVAL_SEED, evaluate, markdown_table, plot_traces
+from .train_ppo import train
+
+#: Default PPO budget per control mode (about 6 minutes each on a 2-core CPU).
+DEFAULT_TIMESTEPS = 150_000
+
+
+def verdict(results: dict) -> list[str]:
+    """Plain statements on PPO versus the baselines (95% CIs of the mean return)."""
+    c = results["controllers"]
+    if "PPO" not in c:
+        return []
+    ppo = c["PPO"]
+    lines = []
+    for name in ("best constant", "threshold rule"):
+        other = c[name]
+        if ppo["return_ci95"][0] > other["return_ci95"][1]:
+            word = "beats"
+        elif ppo["return_ci95"][1] < other["return_ci95"][0]:
+            word = "loses to"
+        else:
+            word = "overlaps with"
+        lines.append(f"PPO {word} the {name} ({ppo['return_mean']:.1f} vs {other['return_mean']:.1f}; "
+                     f"95% CIs {'do not overlap' if word != 'overlaps with' else 'overlap'})")
+    return lines
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.main", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="runs/main", help="output directory")
+    parser.add_argument("--timesteps", type=int, default=DEFAULT_TIMESTEPS, help="PPO steps per control mode")
+    parser.add_argument("--control", nargs="+", default=["stiffness", "velocity"], choices=jam_env.CONTROLS)
+    parser.add_argument("--seed", type=int, default=0, help="PPO training seed")
+    parser.add_argument("--episodes", type=int, default=32, help="held-out evaluation episodes per controller")
+    parser.add_argument("--tune-episodes", type=int, default=8, help="training-seed episodes per baseline candidate")
+    parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--resume", action="store_true", help="resume interrupted trainings from their checkpoints")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    env_kwargs = parse_env_overrides(args.env_kwarg)
+    t0 = time.perf_counter()
+    report = {"command": "python -m agents.main " + " ".join(argv if argv is not None else []),
+              "timesteps": args.timesteps, "seed": args.seed, "eval_seed": EVAL_SEED, "modes": {}}
+    tables = []
+    for control in args.control:
+        kwargs = {**env_kwargs, "control": control}
+        print(f"== control={control}: training PPO for {args.timesteps} steps", flush=True)
+        t_train = time.perf_counter()
+        training = train(out=out / f"ppo_{control}", timesteps=args.timesteps, seed=args.seed, control=control,
+                         env_kwargs=env_kwargs, resume=args.resume, progress=not args.no_progress)
+        if training["interrupted"]:
+            print("interrupted; rerun with --resume")
+            return 130
+        t_train = time.perf_counter() - t_train
+        print(f"== control={control}: tuning baselines on training seeds", flush=True)
+        t_eval = time.perf_counter()
+        baselines = {"constant": sweep_constant(n_episodes=args.tune_episodes, seed=TRAIN_SEED, **kwargs),
+                     "rule": tune_threshold_rule(n_episodes=args.tune_episodes, seed=TRAIN_SEED, **kwargs)}
+        print(f"== control={control}: evaluating on {args.episodes} held-out episodes", flush=True)
+        results = evaluate(model_dir=out / f"ppo_{control}", control=control, env_kwargs=env_kwargs,
+                           n_episodes=args.episodes, baselines=baselines)
+        plot_traces(results, out / f"forces_{control}.png")
+        results["verdict"] = verdict(results)
+        results["training"] = training
+        results["seconds"] = {"train": t_train, "baselines_and_eval": time.perf_counter() - t_eval}
+        report["modes"][control] = results
+        table = markdown_table(results) + "\n" + "\n".join(f"- {v}" for v in results["verdict"]) + "\n"
+        tables.append(table)
+        print(table, flush=True)
+    report["wall_seconds"] = time.perf_counter() - t0
+    (out / "results.json").write_text(json.dumps(report, indent=2))
+    (out / "results.md").write_text("\n".join(tables))
+    print("\n".join(tables))
+    print(f"total {report['wall_seconds'] / 60:.1f} min; results in {out}/results.md, results.json, "
+          f"forces_*.png, ppo_*/learning_curve.png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,118 @@
+"""Agents: training artefacts, resume after a kill, reproducible evaluation, and the sweep."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.baselines import (  # noqa: E402
+    ConstantController,
+    ThresholdController,
+    grid_search,
+    run_episodes,
+    sweep_constant,
+)
+from agents.evaluate import evaluate  # noqa: E402
+from agents.train_ppo import load_hyperparams, train  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+# One rollout of the default hyperparameters (n_envs * n_steps).
+ROLLOUT = int(load_hyperparams()["n_envs"]) * int(load_hyperparams()["n_steps"])
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo")
+    result = train(out=out, timesteps=2 * ROLLOUT, control="velocity", checkpoint_every=ROLLOUT, progress=False)
+    return out, result
+
+
+def test_training_writes_every_artefact(trained):
+    out, result = trained
+    for name in ("model.zip", "vecnormalize.pkl", "learning_curve.png", "training.json",
+                 "checkpoint/model.zip", "checkpoint/vecnormalize.pkl", "checkpoint/state.json"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert result["num_timesteps"] >= 2 * ROLLOUT
+    info = json.loads((out / "training.json").read_text())
+    assert info["config"]["env_kwargs"]["control"] == "velocity"
+    assert 0.0 < info["env_seconds"] < info["wall_seconds"]
+    assert (out / "learning_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_resume_after_kill_continues_step_count(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "agents.train_ppo", "--control", "velocity", "--timesteps", str(100 * ROLLOUT),
+           "--checkpoint-every", str(ROLLOUT), "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    state_file = out / "checkpoint" / "state.json"
+    deadline = time.monotonic() + 60
+    try:
+        while not state_file.exists() and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        assert state_file.exists(), "no checkpoint written"
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    saved = json.loads(state_file.read_text())
+    start = saved["num_timesteps"]
+    assert start >= ROLLOUT and not (out / "model.zip").exists()
+    result = train(out=out, timesteps=start + ROLLOUT, control="velocity", resume=True,
+                   checkpoint_every=ROLLOUT, progress=False)
+    assert result["num_timesteps"] == start + ROLLOUT
+    assert result["segments"] == 1
+    curve = json.loads((out / "checkpoint" / "state.json").read_text())["curve"]
+    # The learning curve keeps the episodes from before the kill and continues after it.
+    assert len(curve) >= len(saved["curve"]) and curve[:len(saved["curve"])] == saved["curve"]
+    assert (out / "model.zip").is_file()
+
+
+def test_evaluation_reproduces_numbers(trained):
+    out, _ = trained
+    baselines = {"constant": {"action": [1.0]},
+                 "rule": {"threshold": 0.3, "low": [-1.0], "high": [1.0], "force_index": 15}}
+    runs = [evaluate(model_dir=out, control="velocity", n_episodes=3, seed=555, baselines=baselines,
+                     num_envs=3, verbose=False) for _ in range(2)]
+    assert runs[0]["controllers"] == runs[1]["controllers"]
+    assert runs[0]["traces"] == runs[1]["traces"]
+    assert set(runs[0]["controllers"]) == {"PPO", "best constant", "threshold rule", "random"}
+    # A different seed gives different episodes.
+    other = evaluate(model_dir=out, control="velocity", n_episodes=3, seed=556, baselines=baselines,
+                     num_envs=3, verbose=False)
+    assert other["controllers"]["random"]["return_mean"] != runs[0]["controllers"]["random"]["return_mean"]
+
+
+def test_sweep_finds_known_optimum_of_toy_reward():
+    # Reward = progress only: sum of v/v_scene, maximal (2 per decision) at the largest v.
+    steps = 50
+    kw = dict(control="velocity", reward_weights={"force": 0.0, "slip": 0.0, "size": 0.0, "progress": 1.0})
+    best = sweep_constant(n_episodes=2, points=5, max_episode_steps=steps, **kw)
+    assert best["action"] == [1.0]
+    assert best["return"] == pytest.approx(2.0 * steps)
+    assert np.all(np.diff(best["scores"]) > 0)
+    # Negated, the optimum moves to the other end of the grid (v = 0, return 0).
+    kw["reward_weights"] = {"force": 0.0, "slip": 0.0, "size": 0.0, "progress": -1.0}
+    worst = sweep_constant(n_episodes=2, points=5, max_episode_steps=steps, **kw)
+    assert worst["action"] == [-1.0] and worst["return"] == pytest.approx(0.0)
+    # The generic search on a toy function.
+    cand, score, _ = grid_search(lambda x: -(x - 0.25) ** 2, list(np.linspace(-1, 1, 9)))
+    assert cand == pytest.approx(0.25) and score == pytest.approx(0.0)
+
+
+def test_threshold_rule_switches_on_force():
+    rule = ThresholdController(0.5, low=[-1.0], high=[1.0], force_index=15)
+    obs = np.zeros((2, 19), dtype=np.float32)
+    obs[0, 15] = 0.7
+    assert rule(obs).tolist() == [[1.0], [-1.0]]
+    stats = run_episodes(ConstantController([0.0]), n_episodes=2, seed=3, num_envs=2, max_episode_steps=20,
+                         control="velocity")
+    assert stats.returns.shape == (2,) and np.all(stats.progress == pytest.approx(20 * 10.0))
