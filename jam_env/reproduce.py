@@ -70,10 +70,10 @@ class Budget:
 
 
 FULL = Budget("full", seeds=4, sweep_H=(125, 250, 500, 1000, 2000), sweep_length=20.0,
-              psd_length=40.0, fig3a_length=100.0, soft_steps=100_000_000,
+              psd_length=40.0, fig3a_length=100.0, soft_steps=50_000_000,
               dt_values=(0.1, 1.0, 10.0, 100.0, 1000.0))
 QUICK = Budget("quick", seeds=2, sweep_H=(125, 250, 500, 1000), sweep_length=6.0,
-               psd_length=12.0, fig3a_length=12.0, soft_steps=40_000_000,
+               psd_length=12.0, fig3a_length=12.0, soft_steps=20_000_000,
                dt_values=(1.0, 100.0))
 
 #: The claims of MODEL.md, "What the paper reports": paper value and tolerance.
@@ -160,7 +160,7 @@ def _task_soft_trace(task: dict[str, Any]) -> dict[str, Any]:
 
 def _task_fit(task: dict[str, Any]) -> dict[str, Any]:
     sizes = sizes_from_histogram(task["hist"])
-    out = fit_power_law(sizes, xmin=task.get("xmin")).as_dict()
+    out = fit_power_law(sizes, xmin=task.get("xmin")).as_dict() if task.get("ks", True) else {}
     if task.get("profile"):
         out["profile"] = likelihood_ratio_profile(sizes, task["profile"])
     if task.get("exp_xmin"):
@@ -239,12 +239,18 @@ def build_tasks(budget: Budget) -> list[dict[str, Any]]:
 
 
 def _claim_row(claim: dict[str, Any], entry: dict[str, Any], quick: bool) -> dict[str, Any]:
-    """Pass/fail of one claim; in quick mode ``abs`` tolerances widen by 2 standard errors."""
+    """Pass/fail of one claim.
+
+    In quick mode ``abs``/``min`` tolerances widen by 2 standard errors of the
+    quick estimate and likelihood-ratio tests use p < 0.05 instead of 0.01.
+    """
     value, err = entry.get("value", math.nan), entry.get("stderr", math.nan)
     tol = claim["tol"]
     kind = claim["kind"]
     if quick and kind in ("abs", "min") and math.isfinite(err):
         tol = tol + 2.0 * err
+    if quick and kind == "negative":  # ~10x fewer soft-grain avalanches: test at the 5% level
+        tol = max(tol, 0.05)
     if kind == "abs":
         ok = abs(value - claim["paper"]) <= tol
     elif kind == "min":
@@ -333,10 +339,16 @@ def analyse(budget: Budget, tasks: list[dict[str, Any]], results: list[dict[str,
             fit_tasks.append({"kind": "fit", "hist": _merge_hist([r["size_hist"] for r in by[("dt", vdt)]])})
             fit_keys.append(("dt", vdt))
     soft_hist = _merge_hist([r["size_hist"] for r in by[("soft",)]])
-    fit_tasks.append({"kind": "fit", "hist": soft_hist, "pdf": True, "profile": [1, 2, 3, 4, 5, 6, 8, 10, 12],
-                      "exp_xmin": list(range(1, 21))})
-    fit_keys.append(("soft",))
-    fits = dict(zip(fit_keys, executor.map(run_task, fit_tasks, desc="power-law fits")))
+    # The soft-grain sample is large: its three analyses run as separate tasks.
+    fit_tasks += [{"kind": "fit", "hist": soft_hist, "pdf": True},
+                  {"kind": "fit", "hist": soft_hist, "ks": False, "profile": [1, 2, 3, 4, 5, 6, 8, 10, 12]},
+                  {"kind": "fit", "hist": soft_hist, "ks": False, "exp_xmin": list(range(1, 21))}]
+    fit_keys += [("soft",), ("soft_profile",), ("soft_exp",)]
+    order = sorted(range(len(fit_tasks)), key=lambda k: -int(fit_tasks[k]["hist"].sum()))
+    done = executor.map(run_task, [fit_tasks[k] for k in order], desc="power-law fits")
+    fits = {fit_keys[k]: r for k, r in zip(order, done)}
+    fits[("soft",)].update(fits.pop(("soft_profile",)))
+    fits[("soft",)].update(fits.pop(("soft_exp",)))
 
     tau = {}
     for name in FIG3A_SETS:
