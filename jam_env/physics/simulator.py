@@ -25,6 +25,7 @@ ENGINES = ("fast", "reference")
 STATE_FORMAT = "jam_env.Simulator"
 STATE_VERSION = 1
 MAX_STEPS_PER_CALL = 2**62
+MAX_STEP_COUNT = 2**63 - 1  #: the global step count is an int64
 
 #: One record per step in which at least one spring reset.
 AVALANCHE_DTYPE = np.dtype([
@@ -307,6 +308,9 @@ class Simulator:
         """
         n_steps = _check_int("n_steps", n_steps, 0, MAX_STEPS_PER_CALL)
         force_every = _check_int("force_every", force_every, 0, MAX_STEPS_PER_CALL)
+        if self.step_count + n_steps + force_every > MAX_STEP_COUNT:  # int64 in the kernels
+            raise ValueError(f"n_steps: the step count {self.step_count} + n_steps {n_steps} "
+                             f"(+ force_every {force_every}) must be at most {MAX_STEP_COUNT}")
         if not isinstance(record_avalanches, bool):
             raise ValueError(f"record_avalanches must be a bool; got {record_avalanches!r}")
         self.set_controls(K=K, v=v, dt=dt)
