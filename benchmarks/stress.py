@@ -340,7 +340,7 @@ def cycle_steps(params: DragParams) -> float:
 
 
 def run_cell(label: str, params: DragParams, seed: int, budget: float, target_cycles: float,
-             event_ns: float, call_overhead: float) -> CellResult:
+             event_ns: float, call_overhead: float, check_work: bool = True) -> CellResult:
     """Run one extreme cell: pieces of growing size until the cycle target or the time budget."""
     sim = Simulator(params, seed=seed)
     checker = Checker(sim)
@@ -366,7 +366,7 @@ def run_cell(label: str, params: DragParams, seed: int, budget: float, target_cy
         room = (budget - seconds) / rate if rate > 0 else math.inf
         piece = int(max(1, min(4 * piece, room, MAX_TOTAL_STEPS)))
     allowed = call_overhead * calls + event_ns * 1e-9 * (n_av + n_res)
-    if seconds > allowed:
+    if check_work and seconds > allowed:
         checker.fail(f"work per step not bounded: {seconds:.3g} s > {allowed:.3g} s allowed "
                      f"for {n_av} avalanches and {n_res} resets")
     steps = sim.step_count
@@ -636,8 +636,9 @@ class Report:
 
 
 def run(quick: bool = False, seed: int = 0, progress: bool = True, budget: float | None = None,
-        event_ns: float = 2000.0, call_overhead: float = 0.002,
+        event_ns: float = 2000.0, call_overhead: float = 0.002, check_work: bool = True,
         log: Callable[[str], None] = print) -> Report:
+    """Run the whole suite; ``check_work=False`` skips the timing-based bounded-work check."""
     start = time.perf_counter()
     Simulator(DragParams(**BASE), seed=seed).advance(10)  # compile the kernels first
     scenes = [("d=1 H=100", DragParams(**dict(BASE, H=100)), 2 * 10**4 if quick else 10**6),
@@ -654,7 +655,8 @@ def run(quick: bool = False, seed: int = 0, progress: bool = True, budget: float
     specs = extreme_cells(quick)
     for label, overrides in tqdm(specs, desc="extreme cells", disable=not progress, leave=False):
         cells.append(run_cell(label, DragParams(**dict(BASE, **overrides)), seed, budget,
-                              target_cycles=20, event_ns=event_ns, call_overhead=call_overhead))
+                              target_cycles=20, event_ns=event_ns, call_overhead=call_overhead,
+                              check_work=check_work))
     log(f"extremes: {len(cells)} cells, {sum(c.ok for c in cells)} ok, "
         f"{sum(c.seconds for c in cells):.1f} s")
     cases = degenerate_cases(seed, quick)
