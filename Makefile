@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(PY) -m jam_env demo --out runs/demo
+	$(PY) -m agents.main --out runs/main
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 -q

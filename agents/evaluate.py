@@ -7,7 +7,8 @@ and a uniform random policy.  Every controller plays the same held-out episodes
 
 Reported per controller: mean episode return with a 95% t confidence interval,
 progress (medium advance per episode), the largest slip, the mean excess force
-``(F - F0)/F_scale`` (time average), and the count of avalanches of size
+``(F - F0)/F_scale`` (time average), the same force averaged over distance
+(drag work per unit advance), and the count of avalanches of size
 ``s = N`` (system-spanning; the env reports per-avalanche counts only at this size).
 
     python -m agents.evaluate --model runs/ppo_stiffness --json eval.json
@@ -85,6 +86,7 @@ def summarise(stats) -> dict[str, Any]:
     return {"return_mean": m, "return_ci95": [lo, hi], "return_std": float(stats.returns.std(ddof=1)),
             "progress_mean": float(stats.progress.mean()), "slip_max": float(stats.slip_max.max()),
             "slip_max_mean": float(stats.slip_max.mean()), "mean_force": float(stats.mean_force.mean()),
+            "force_per_distance": float(np.nanmean(stats.force_per_distance)),
             "spanning_mean": float(stats.spanning.mean()),
             "terms_mean": {k: float(v.mean()) for k, v in stats.terms.items()},
             "episodes": len(stats.returns)}
@@ -128,9 +130,9 @@ def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str
 def markdown_table(results: dict[str, Any]) -> str:
     lines = [f"control = `{results['control']}`, {results['episodes']} held-out episodes "
              f"(seeds {results['seed']}...)", "",
-             "| controller | return (95% CI) | progress | largest slip | mean excess force | spanning avalanches |"
-             " setting |",
-             "|---|---|---|---|---|---|---|"]
+             "| controller | return (95% CI) | progress | largest slip | mean excess force | force per distance |"
+             " spanning avalanches | setting |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, r in results["controllers"].items():
         setting = r.get("setting", {})
         if "threshold" in setting:
@@ -141,6 +143,7 @@ def markdown_table(results: dict[str, Any]) -> str:
             desc = ""
         lines.append(f"| {name} | {r['return_mean']:.1f} [{r['return_ci95'][0]:.1f}, {r['return_ci95'][1]:.1f}] | "
                      f"{r['progress_mean']:.0f} | {r['slip_max']:.3g} | {r['mean_force']:.3f} | "
+                     f"{r['force_per_distance']:.3f} | "
                      f"{r['spanning_mean']:.1f} | {desc} |")
     return "\n".join(lines) + "\n"
 

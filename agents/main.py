@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,8 +27,9 @@ from .baselines import TRAIN_SEED, parse_env_overrides, sweep_constant, tune_thr
 from .evaluate import EVAL_SEED, evaluate, markdown_table, plot_traces
 from .train_ppo import train
 
-#: Default PPO budget per control mode (about 6 minutes each on a 2-core CPU).
-DEFAULT_TIMESTEPS = 150_000
+#: Default PPO budget per control mode (a few minutes each on an idle 2-core CPU; the
+#: whole job stays within about 15 minutes even when the machine is shared).
+DEFAULT_TIMESTEPS = 1_000_000
 
 
 def verdict(results: dict) -> list[str]:
@@ -66,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = parse_env_overrides(args.env_kwarg)
     t0 = time.perf_counter()
-    report = {"command": "python -m agents.main " + " ".join(argv if argv is not None else []),
+    report = {"command": " ".join(["python -m agents.main", *(sys.argv[1:] if argv is None else argv)]),
               "timesteps": args.timesteps, "seed": args.seed, "eval_seed": EVAL_SEED, "modes": {}}
     tables = []
     for control in args.control:
