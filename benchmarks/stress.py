@@ -592,7 +592,8 @@ class Report:
         lines += ["## Long runs", "",
                   "A cycle ends with a system-spanning avalanche (s = N). Each run is 10 deciles x "
                   f"{self.long_runs[0].batches} chunks after a 20-cycle warm-up; every chunk end is a "
-                  "checkpoint (force drift, every spring below threshold, records). Stationarity: "
+                  "checkpoint (force drift, every spring below threshold, saved state reloads, records). "
+                  "Stationarity: "
                   "one-way ANOVA of the chunk means across deciles.", "",
                   "| scene | cycles | steps | time (s) | checkpoints | worst drift | mean period "
                   "| period p | mean F | F p | max decile dev. period / F |",
@@ -631,7 +632,19 @@ class Report:
                   "|---|---|---|---|"]
         for c in self.cases:
             lines.append(f"| {c.name} | {c.behaviour} | {c.observed} | {'yes' if c.ok else '**no**'} |")
-        lines.append("")
+        lines += ["", "## Notes on float64 resolution", "",
+                  "- All stress runs use the fast engine, which works in displacement units. The reference "
+                  "engine (the paper transcription, in force units) cannot resolve a threshold span "
+                  "g1 - g0 below about eps*g1 (fresh thresholds round onto f0*j) nor a load increment "
+                  "k0*j*dU below about eps*f; there it stalls or puts a spring at its threshold right "
+                  "after its reset. The property tests restrict it to spans >= 1e-9*g1.",
+                  "- When a quiet stretch of m steps is longer than 2^53 (e.g. H = 1, K = 1e-9, k0 = 1e9, "
+                  "v*dt = 1e-9: about 10^17 steps between failures), U = U_anchor + m*dU cannot tell "
+                  "every step apart, so the step of the next failure is resolved to about m*2^-53 steps "
+                  "(a few tens); the force stays exact to 1e-9.",
+                  "- The loading slope is measured from two force readings; its allowed error includes "
+                  "their rounding, which dominates when the rise over the window is tiny next to F.",
+                  ""]
         return "\n".join(lines)
 
 
