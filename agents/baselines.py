@@ -113,7 +113,7 @@ class EpisodeStats:
     force_per_distance: np.ndarray  # the same force averaged over the medium's advance (work / distance)
     spanning: np.ndarray          # system-spanning avalanches (size s = N, every spring fails)
     terms: dict[str, np.ndarray]  # summed unweighted reward terms
-    force_trace: np.ndarray       # normalised force at each decision end of the first episode
+    force_trace: np.ndarray       # normalised force (F - F0)/F_scale at each decision end, first episode
     K_trace: np.ndarray
     v_trace: np.ndarray
 
@@ -128,6 +128,7 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
         "returns", "progress", "slip_max", "mean_force", "force_dist", "spanning")}
     terms: dict[str, list[np.ndarray]] = {t: [] for t in jam_env.REWARD_TERMS}
     traces: dict[str, list[float]] = {"force": [], "K": [], "v": []}
+    f0 = config.params.ambient_force
     controller.reset(seed)
     for start in range(0, n_episodes, num_envs):
         n = min(num_envs, n_episodes - start)
@@ -150,7 +151,7 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
             for t in jam_env.REWARD_TERMS:
                 tsum[t] += info[f"reward_{t}"]
             if start == 0:
-                traces["force"].append(float(info["force"][0]))
+                traces["force"].append(float((info["force"][0] - f0) / config.force_scale))
                 traces["K"].append(float(info["K"][0]))
                 traces["v"].append(float(info["v"][0]))
             if progress_bar is not None:
