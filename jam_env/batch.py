@@ -2,8 +2,10 @@
 
 Every sub-environment's fast-engine state lives in one row of two packed arrays:
 
-* ``fbuf[e] = [fstate (4) | R (N) | theta (N) | heap_key (N)]`` (float64);
-* ``ibuf[e] = [istate (3) | rcount (N) | heap_idx (N) | scratch (N)]`` (int64).
+* ``fbuf[e] = [fstate (4) | R (N) | theta (N) | P (N) | heap keys (N or 0)]`` (float64);
+* ``ibuf[e] = [istate (3) | rcount (N) | failed (N) | links (N) | heap index (N or 0) | queue (2) | buckets (nb)]``
+  (int64), where the heap parts are used only for concentrated thresholds and the
+  bucket parts otherwise (``physics/failure_queue.py``).
 
 One decision (``env_decision``) maps the action to ``(K, v)``, picks the number
 of sub-steps that resolves the loading, runs the event-driven engine
@@ -20,6 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 from .physics import fast
+from .physics.failure_queue import Q_LEN
 from .physics.kernels_common import (
     STAT_FORCE_SUM,
     STAT_SIZE_SQ_SUM,
@@ -29,6 +32,7 @@ from .physics.kernels_common import (
     STATS_LEN,
 )
 from .task import (
+    C_BUCKETS,
     C_BURN_IN,
     C_CONTROL,
     C_DECISION_TIME,
@@ -36,12 +40,14 @@ from .task import (
     C_EXACT,
     C_F0,
     C_FORCE_SCALE,
+    C_INV_W,
     C_K0,
     C_K_FIXED,
     C_K_MAX,
     C_K_MIN,
     C_MAX_DU,
     C_MAX_SUBSTEPS,
+    C_N_BUCKETS,
     C_N_SPRINGS,
     C_REBASE_AT,
     C_SLIP_SCALE,
@@ -66,17 +72,30 @@ OUT_LEN = OUT_STATS + STATS_LEN
 N_TERMS = 4  # force, slip, size, progress
 
 
+def row_lengths(cfg: np.ndarray, n: int) -> tuple[int, int]:
+    """Lengths of one env's float and int rows."""
+    heap = 0 if cfg[C_BUCKETS] else n
+    return 4 + 3 * n + heap, 3 + 3 * n + heap + Q_LEN + int(cfg[C_N_BUCKETS])
+
+
 @njit(cache=True, inline="always")
-def _rows(fbuf, ibuf, e, n):
+def _rows(fbuf, ibuf, e, n, cfg):
+    heap = 0 if cfg[C_BUCKETS] != 0.0 else n
+    nb = np.int64(cfg[C_N_BUCKETS])
     fs = fbuf[e, 0:4]
     R = fbuf[e, 4:4 + n]
     theta = fbuf[e, 4 + n:4 + 2 * n]
-    hkey = fbuf[e, 4 + 2 * n:4 + 3 * n]
+    P = fbuf[e, 4 + 2 * n:4 + 3 * n]
+    hk = fbuf[e, 4 + 3 * n:4 + 3 * n + heap]
     ist = ibuf[e, 0:3]
     rcount = ibuf[e, 3:3 + n]
-    hidx = ibuf[e, 3 + n:3 + 2 * n]
-    scratch = ibuf[e, 3 + 2 * n:3 + 3 * n]
-    return fs, R, theta, hkey, ist, rcount, hidx, scratch
+    failed = ibuf[e, 3 + n:3 + 2 * n]
+    link = ibuf[e, 3 + 2 * n:3 + 3 * n]
+    hi = ibuf[e, 3 + 3 * n:3 + 3 * n + heap]
+    base = 3 + 3 * n + heap
+    q = ibuf[e, base:base + Q_LEN]
+    head = ibuf[e, base + Q_LEN:base + Q_LEN + nb]
+    return fs, R, theta, P, hk, ist, rcount, failed, link, hi, q, head
 
 
 @njit(cache=True)
@@ -170,11 +189,11 @@ def write_obs(cfg, hist, mean_norm, K, v, obs):
 def run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_steps, stats, record, rec_step,
                rec_size, rec_slip, rec_depth):
     """``fast_run`` on row ``e``; returns ``(steps_done, records)``."""
-    fs, R, theta, hkey, ist, rcount, hidx, scratch = _rows(fbuf, ibuf, e, n)
+    fs, R, theta, P, hk, ist, rcount, failed, link, hi, q, head = _rows(fbuf, ibuf, e, n, cfg)
     dummy_force = np.empty(0)
-    return fast.fast_run(R, theta, rcount, jdepth, hkey, hidx, scratch, fs, ist, key,
-                         cfg[C_K0], K, dU, cfg[C_THETA_LOW], cfg[C_THETA_SPAN], np.int64(cfg[C_DEPTH_SUM]),
-                         cfg[C_F0], cfg[C_REBASE_AT], n_steps, 0, 0, dummy_force, record,
+    return fast.fast_run(R, theta, P, rcount, jdepth, failed, cfg[C_BUCKETS] != 0.0, head, link, hk, hi,
+                         cfg[C_INV_W], q, fs, ist, key, cfg[C_K0], K, dU, cfg[C_THETA_LOW], cfg[C_THETA_SPAN],
+                         np.int64(cfg[C_DEPTH_SUM]), cfg[C_F0], cfg[C_REBASE_AT], n_steps, 0, 0, dummy_force, record,
                          rec_step, rec_size, rec_slip, rec_depth, stats)
 
 
@@ -189,8 +208,8 @@ def env_decision(fbuf, ibuf, e, jdepth, key, cfg, a0, a1, hist, obs, terms, out)
     empty_f = np.empty(0)
     run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_sub, stats, False,
                empty_i, empty_i, empty_f, empty_i)
-    fs, R, theta, hkey, ist, rcount, hidx, scratch = _rows(fbuf, ibuf, e, n)
-    return finish_decision(cfg, K, v, n_sub, current_force(fs, ist, cfg), stats, hist, obs, terms, out)
+    return finish_decision(cfg, K, v, n_sub, current_force(fbuf[e, 0:4], ibuf[e, 0:3], cfg), stats, hist, obs,
+                           terms, out)
 
 
 @njit(cache=True)
@@ -204,8 +223,8 @@ def env_reset(fbuf, ibuf, e, jdepth, key, cfg, phase, hist, obs, terms, out):
     the neutral action, so the first observation is a real force history.
     """
     n = jdepth.shape[0]
-    fs, R, theta, hkey, ist, rcount, hidx, scratch = _rows(fbuf, ibuf, e, n)
-    fast.fast_init(R, theta, rcount, hkey, hidx, fs, ist, key, cfg[C_THETA_LOW], cfg[C_THETA_SPAN], cfg[C_F0])
+    fs, R, theta, P, hk, ist, rcount, failed, link, hi, q, head = _rows(fbuf, ibuf, e, n, cfg)
+    fast.fast_init(R, theta, P, rcount, fs, ist, key, cfg[C_THETA_LOW], cfg[C_THETA_SPAN], cfg[C_F0])
     K, v = controls_from_action(cfg, 0.0, 0.0)
     width = cfg[C_THETA_LOW] + cfg[C_THETA_SPAN]
     n_burn = np.int64(math.ceil((cfg[C_BURN_IN] + phase) * width / cfg[C_MAX_DU]))
@@ -260,8 +279,9 @@ class DragBatch:
         self.num_envs = num_envs
         self.n_springs = n
         self.jdepth = np.arange(n, dtype=np.int64) // p.d + 1
-        self.fbuf = np.zeros((num_envs, 4 + 3 * n))
-        self.ibuf = np.zeros((num_envs, 3 + 3 * n), dtype=np.int64)
+        f_len, i_len = row_lengths(self.cfg, n)
+        self.fbuf = np.zeros((num_envs, f_len))
+        self.ibuf = np.zeros((num_envs, i_len), dtype=np.int64)
         self.keys = np.zeros(num_envs, dtype=np.uint64)
         self.hist = np.zeros((num_envs, config.history_length))
         self.obs = np.zeros((num_envs, config.obs_dim), dtype=np.float32)

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .physics.failure_queue import bucket_count, bucket_inverse_width, use_buckets
 from .physics.params import DragParams, _check_int, _check_real
 
 CONTROLS = ("stiffness", "velocity", "both")
@@ -39,8 +40,9 @@ REWARD_TERMS = ("force", "slip", "size", "progress")
 (C_K_MIN, C_K_MAX, C_V_MIN, C_V_MAX, C_K_FIXED, C_V_FIXED, C_DECISION_TIME, C_MAX_DU,
  C_FORCE_SCALE, C_SLIP_SCALE, C_W_FORCE, C_W_SLIP, C_W_SIZE, C_W_PROGRESS, C_V_REF,
  C_CONTROL, C_MAX_SUBSTEPS, C_TERMINATE_SPANNING, C_K0, C_THETA_LOW, C_THETA_SPAN,
- C_DEPTH_SUM, C_F0, C_REBASE_AT, C_EXACT, C_N_SPRINGS, C_BURN_IN) = range(27)
-CONFIG_LEN = 27
+ C_DEPTH_SUM, C_F0, C_REBASE_AT, C_EXACT, C_N_SPRINGS, C_BURN_IN, C_BUCKETS, C_N_BUCKETS,
+ C_INV_W) = range(30)
+CONFIG_LEN = 30
 
 
 @dataclasses.dataclass(frozen=True)
@@ -167,6 +169,11 @@ class TaskConfig:
         c[C_EXACT] = float(p.exact)
         c[C_N_SPRINGS] = p.n_springs
         c[C_BURN_IN] = self.burn_in
+        # The engine's failure queue (physics/failure_queue.py).
+        buckets = use_buckets(p.theta_low, p.theta_span)
+        c[C_BUCKETS] = float(buckets)
+        c[C_N_BUCKETS] = bucket_count(p.n_springs) if buckets else 0
+        c[C_INV_W] = bucket_inverse_width(p.theta_low + p.theta_span, int(c[C_N_BUCKETS])) if buckets else 0.0
         return c
 
 

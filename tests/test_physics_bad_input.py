@@ -16,6 +16,7 @@ import pytest
 
 from jam_env import ENGINES, DragParams, Simulator, simulate
 from jam_env.physics.params import MAX_SPRINGS
+from jam_env.physics.simulator import STATE_VERSION
 
 NAN, INF = float("nan"), float("inf")
 FLOAT_FIELDS = ("f0", "g0", "g1", "K", "k0", "v", "dt")
@@ -202,7 +203,7 @@ def _fast_corruptions():
         return mutate
 
     def top_index(st):
-        return int(st["arrays"]["heap_idx"][0])
+        return int(np.argmin(st["arrays"]["P"]))
 
     def shift_R_of_top(st):
         st["arrays"]["R"][top_index(st)] -= 1e-6
@@ -211,15 +212,15 @@ def _fast_corruptions():
         st["arrays"]["theta"][top_index(st)] *= 0.999
 
     return {
-        "R shifted (heap keys inconsistent)": arrays("R", lambda a: a + 1e-3),
+        "R shifted (failure positions inconsistent)": arrays("R", lambda a: a + 1e-3),
         "one R shifted": shift_R_of_top,
         "kept force off": setitem("fstate", 1, lambda x: x * (1 + 1e-4)),
-        "P_max below a heap key": setitem("fstate", 2, lambda x: 0.0),
+        "P_max below a failure position": setitem("fstate", 2, lambda x: 0.0),
         "theta edited within range": lower_theta_in_range,
         "reset count edited": setitem("rcount", 5, lambda x: x + 1),
-        "heap_idx not a permutation": setitem("heap_idx", 0, lambda x: (x + 1) % 60),
-        "heap order broken": arrays("heap_key", lambda a: a[::-1].copy()),
-        "heap size": setitem("istate", 1, lambda x: x - 1),
+        "one failure position moved": setitem("P", 0, lambda x: x + 1e-3),
+        "failure positions reversed": arrays("P", lambda a: a[::-1].copy()),
+        "failure position at or below U": setitem("P", 0, lambda x: -1.0),
         "negative step": setitem("istate", 0, lambda x: -1),
         "negative reset count": setitem("rcount", 0, lambda x: -1),
         "negative load steps": setitem("istate", 2, lambda x: -3),
@@ -248,8 +249,8 @@ def _any_corruptions():
         return lambda st: st["params"].__setitem__(key, value)
 
     return {
-        "format": put("format", "something.else"), "version 2": put("version", 2),
-        "version 0": put("version", 0), "version as str": put("version", "1"),
+        "format": put("format", "something.else"), "newer version": put("version", STATE_VERSION + 1),
+        "older version": put("version", STATE_VERSION - 1), "version as str": put("version", str(STATE_VERSION)),
         "no arrays": drop("arrays"), "no params": drop("params"), "no controls": drop("controls"),
         "no seed": drop("seed"), "no engine": drop("engine"),
         "unknown engine": put("engine", "gpu"), "bad seed": put("seed", -5),

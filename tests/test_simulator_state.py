@@ -52,10 +52,10 @@ def test_corrupt_state_is_rejected_and_source_untouched():
     shape["arrays"]["R"] = shape["arrays"]["R"][:-1]
     with pytest.raises(ValueError, match="'R'.*shape"):
         Simulator.from_state(shape)
-    heap = copy.deepcopy(good)
-    heap["arrays"]["heap_key"] = heap["arrays"]["heap_key"][::-1].copy()
-    with pytest.raises(ValueError, match="heap"):
-        Simulator.from_state(heap)
+    positions = copy.deepcopy(good)
+    positions["arrays"]["P"] = positions["arrays"]["P"][::-1].copy()
+    with pytest.raises(ValueError, match="P must equal R \\+ theta"):
+        Simulator.from_state(positions)
     nan = copy.deepcopy(good)
     nan["arrays"]["theta"][3] = np.nan
     with pytest.raises(ValueError, match="finite"):

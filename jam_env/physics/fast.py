@@ -5,13 +5,14 @@ cumulative compression and ``R_n`` its value at spring n's last reset, spring n
 has compression ``x_n = U - R_n`` and force ``f0*j + k0*j*x_n``; it fails once
 ``U >= P_n = R_n + theta_n`` with ``theta_n = (g_n - f0*j)/(k0*j)``.  The engine
 
-* keeps the ``P_n`` in a min-heap and jumps over quiet steps in closed form
-  (``F`` rises by ``k_t*dU`` per step in between);
+* keeps the ``P_n`` in a priority queue (``failure_queue.py``: a bucket queue,
+  O(1) per failure, or a heap for concentrated thresholds) and jumps over quiet
+  steps in closed form (``F`` rises by ``k_t*dU`` per step in between);
 * runs each step's cascade one failure at a time in threshold order, which
   reaches the same fixed point as the paper's parallel sweeps:
   ``D = sum_B k_n x_n / (K + k_t - k_B)`` (``k_t - k_B`` kept as an exact
   integer depth sum, so ``K << k_t`` loses no precision);
-* handles a system-spanning avalanche in bulk, O(N) with a heap rebuild;
+* handles a system-spanning avalanche in bulk, O(N) with a queue rebuild;
 * subtracts a common offset from ``U`` and every ``R_n`` (free after a spanning
   avalanche, O(N) otherwise) so that float64 resolution does not decay.
 
@@ -27,43 +28,40 @@ import math
 import numpy as np
 from numba import njit
 
-from .heap import heap_pop, heap_push, heapify
+from .failure_queue import queue_build, queue_peek, queue_pop, queue_push
 from .kernels_common import add_avalanche, add_force_steps, write_record
 from .rng import counter_uniform
 
 # Slots of the float state vector.
 F_U_ANCHOR = 0  #: U at the last event (cells)
 F_FORCE_ANCHOR = 1  #: drag force at the last event
-F_P_MAX = 2  #: largest failure position in the heap
+F_P_MAX = 2  #: largest failure position P_n
 F_DU = 3  #: compression per step that ``m`` counts in
 FSTATE_LEN = 4
 # Slots of the integer state vector.
 I_STEP = 0  #: global step count
-I_HEAP_SIZE = 1
+I_QUEUE_READY = 1  #: 1 once the scratch queue matches P (0 after init or restore)
 I_LOAD_STEPS = 2  #: loading steps m since the anchor
 ISTATE_LEN = 3
 
 
 @njit(cache=True)
-def fast_init(R, theta, rcount, heap_key, heap_idx, fstate, istate, key, theta_lo, theta_span, F0):
+def fast_init(R, theta, P, rcount, fstate, istate, key, theta_lo, theta_span, F0):
     """All springs relaxed (``x = 0``) with thresholds from draw r = 0."""
-    n_springs = R.shape[0]
     p_max = -np.inf
-    for n in range(n_springs):
+    for n in range(R.shape[0]):
         R[n] = 0.0
         rcount[n] = 0
         theta[n] = theta_lo + theta_span * counter_uniform(key, n, 0)
-        heap_key[n] = theta[n]
-        heap_idx[n] = n
+        P[n] = theta[n]
         if theta[n] > p_max:
             p_max = theta[n]
-    heapify(heap_key, heap_idx, n_springs)
     fstate[F_U_ANCHOR] = 0.0
     fstate[F_FORCE_ANCHOR] = F0
     fstate[F_P_MAX] = p_max
     fstate[F_DU] = 0.0
     istate[I_STEP] = 0
-    istate[I_HEAP_SIZE] = n_springs
+    istate[I_QUEUE_READY] = 0
     istate[I_LOAD_STEPS] = 0
 
 
@@ -77,69 +75,66 @@ def fast_force_exact(R, jdepth, U, k0, F0):
 
 
 @njit(cache=True)
-def _rebase(R, heap_key, size, offset):
+def _rebase(R, P, offset):
     for n in range(R.shape[0]):
         R[n] -= offset
-    for h in range(size):
-        heap_key[h] -= offset
+        P[n] -= offset
 
 
 @njit(cache=True)
-def _bulk_reset(R, theta, rcount, heap_key, heap_idx, key, theta_lo, theta_span):
+def _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span):
     """Reset every spring at ``U = 0`` (the offset is dropped); returns the new ``P_max``."""
-    n_springs = R.shape[0]
     p_max = -np.inf
-    for n in range(n_springs):
+    for n in range(R.shape[0]):
         R[n] = 0.0
         rcount[n] += 1
         t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
         theta[n] = t
-        heap_key[n] = t
-        heap_idx[n] = n
+        P[n] = t
         if t > p_max:
             p_max = t
-    heapify(heap_key, heap_idx, n_springs)
     return p_max
 
 
 @njit(cache=True)
-def fast_cascade(U, R, theta, rcount, jdepth, heap_key, heap_idx, size, failed, p_max,
+def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, p_max,
                  key, k0, K, theta_lo, theta_span, depth_sum):
-    """Relax a loaded state at compression ``U``; at least the heap top must fail.
+    """Relax a loaded state at compression ``U``; at least the queue's first spring must fail.
 
-    Returns ``(n_reset, slip, depth, heap_size, p_max, spanning)``.  After a
-    spanning avalanche the offset is reset: all ``R_n = 0`` and the caller must
-    take ``U = 0``.
+    Returns ``(n_reset, slip, depth, p_max, spanning)``.  After a spanning
+    avalanche the offset is reset: all ``R_n = 0`` and the caller must take ``U = 0``.
     """
     n_springs = R.shape[0]
-    depth = jdepth[heap_idx[0]]
+    n, prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
+    depth = jdepth[n]
     released = 0.0  # sum_B j_n x_n (times k0 gives the released force)
     unreset_depth_sum = depth_sum
     slip = 0.0
     n_failed = 0
     spanning = False
-    while size > 0:
+    while True:
         reach = U + slip
-        if reach >= p_max:  # every remaining spring fails: finish in bulk
+        if reach >= p_max or n == -1:  # every remaining spring fails: finish in bulk
             spanning = True
             break
-        if heap_key[0] > reach:
+        if P[n] > reach:
             break
-        n = heap_idx[0]
-        size = heap_pop(heap_key, heap_idx, size)
+        queue_pop(P, buckets, head, link, hk, hi, inv_w, q, n, prev)
         j = jdepth[n]
         released += j * (U - R[n])
         unreset_depth_sum -= j
         slip = k0 * released / (K + k0 * unreset_depth_sum)
         failed[n_failed] = n
         n_failed += 1
-    if spanning or size == 0:
-        for h in range(size):
-            n = heap_idx[h]
-            released += jdepth[n] * (U - R[n])
+        n, prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
+    if spanning:
+        released = 0.0
+        for m in range(n_springs):
+            released += jdepth[m] * (U - R[m])
         slip = k0 * released / K
-        p_max = _bulk_reset(R, theta, rcount, heap_key, heap_idx, key, theta_lo, theta_span)
-        return n_springs, slip, depth, n_springs, p_max, True
+        p_max = _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span)
+        queue_build(P, buckets, head, link, hk, hi, inv_w, 0.0, q)
+        return n_springs, slip, depth, p_max, True
     end = U + slip
     for b in range(n_failed):
         n = failed[b]
@@ -147,11 +142,11 @@ def fast_cascade(U, R, theta, rcount, jdepth, heap_key, heap_idx, size, failed, 
         rcount[n] += 1
         t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
         theta[n] = t
-        p = end + t
-        size = heap_push(heap_key, heap_idx, size, p, n)
-        if p > p_max:
-            p_max = p
-    return n_failed, slip, depth, size, p_max, False
+        P[n] = end + t
+        queue_push(P, buckets, head, link, hk, hi, inv_w, q, n)
+        if P[n] > p_max:
+            p_max = P[n]
+    return n_failed, slip, depth, p_max, False
 
 
 @njit(cache=True)
@@ -171,12 +166,15 @@ def _first_failure(u_anchor, load_steps, dU, target, limit):
 
 
 @njit(cache=True)
-def fast_run(R, theta, rcount, jdepth, heap_key, heap_idx, failed, fstate, istate, key,
-             k0, K, dU, theta_lo, theta_span, depth_sum, F0, rebase_at,
+def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, fstate, istate,
+             key, k0, K, dU, theta_lo, theta_span, depth_sum, F0, rebase_at,
              n_steps, force_every, force_origin, force_out, record,
              rec_step, rec_size, rec_slip, rec_depth, stats):
     """Advance up to ``n_steps`` steps at compression ``dU`` per step.
 
+    ``failed, head, link, hk, hi, q`` are scratch for the failure queue
+    (``failure_queue.py``; ``buckets`` picks its kind, ``inv_w`` its bucket
+    width); it is rebuilt from ``P`` when ``istate[I_QUEUE_READY]`` is 0.
     Stops early (before a failure step) if ``record`` and the record buffers
     are full.  Force samples go to ``force_out[step//force_every - force_origin - 1]``
     for global steps that are multiples of ``force_every`` (none if 0).
@@ -193,17 +191,21 @@ def fast_run(R, theta, rcount, jdepth, heap_key, heap_idx, failed, fstate, istat
         istate[I_LOAD_STEPS] = 0
         fstate[F_DU] = dU
     rise = k_t * dU
+    if istate[I_QUEUE_READY] == 0:
+        U_now = fstate[F_U_ANCHOR] + istate[I_LOAD_STEPS] * fstate[F_DU]
+        queue_build(P, buckets, head, link, hk, hi, inv_w, U_now, q)
+        istate[I_QUEUE_READY] = 1
     u_anchor = fstate[F_U_ANCHOR]
     f_anchor = fstate[F_FORCE_ANCHOR]
     p_max = fstate[F_P_MAX]
     step = istate[I_STEP]
-    size = istate[I_HEAP_SIZE]
     m_load = istate[I_LOAD_STEPS]
     end = step + n_steps
     n_rec = 0
     while step < end:
         remaining = end - step
-        m = _first_failure(u_anchor, m_load, dU, heap_key[0], remaining)
+        first, _ = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
+        m = _first_failure(u_anchor, m_load, dU, P[first], remaining)
         if m <= remaining and record and n_rec == cap:
             break
         quiet = min(m - 1, remaining)
@@ -223,8 +225,8 @@ def fast_run(R, theta, rcount, jdepth, heap_key, heap_idx, failed, fstate, istat
         m_load += 1
         U = u_anchor + m_load * dU
         force_loaded = f_anchor + m_load * rise
-        n_reset, slip, depth, size, p_max, spanning = fast_cascade(
-            U, R, theta, rcount, jdepth, heap_key, heap_idx, size, failed, p_max,
+        n_reset, slip, depth, p_max, spanning = fast_cascade(
+            U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, p_max,
             key, k0, K, theta_lo, theta_span, depth_sum)
         m_load = 0
         if spanning:
@@ -234,7 +236,8 @@ def fast_run(R, theta, rcount, jdepth, heap_key, heap_idx, failed, fstate, istat
             u_anchor = U + slip
             f_anchor = force_loaded - K * slip
             if u_anchor > rebase_at:
-                _rebase(R, heap_key, size, u_anchor)
+                _rebase(R, P, u_anchor)
+                queue_build(P, buckets, head, link, hk, hi, inv_w, 0.0, q)
                 p_max -= u_anchor
                 u_anchor = 0.0
                 f_anchor = fast_force_exact(R, jdepth, 0.0, k0, F0)
@@ -249,6 +252,5 @@ def fast_run(R, theta, rcount, jdepth, heap_key, heap_idx, failed, fstate, istat
     fstate[F_FORCE_ANCHOR] = f_anchor
     fstate[F_P_MAX] = p_max
     istate[I_STEP] = step
-    istate[I_HEAP_SIZE] = size
     istate[I_LOAD_STEPS] = m_load
     return n_steps - (end - step), n_rec

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from . import fast, reference
+from .failure_queue import Q_LEN, bucket_count, bucket_inverse_width, use_buckets
 from .kernels_common import STAT_FORCE_MAX, STAT_NAMES, new_stats
 from .params import DragParams, _check_int, _check_real
 from .rng import counter_uniform_array, seed_key
@@ -23,7 +24,7 @@ _EPS = float(np.finfo(np.float64).eps)
 
 ENGINES = ("fast", "reference")
 STATE_FORMAT = "jam_env.Simulator"
-STATE_VERSION = 1
+STATE_VERSION = 2
 MAX_STEPS_PER_CALL = 2**62
 MAX_STEP_COUNT = 2**63 - 1  #: the global step count is an int64
 
@@ -124,11 +125,14 @@ class _ReferenceEngine:
 
 
 class _FastEngine:
-    """State of the event-driven engine (see ``fast.py``)."""
+    """State of the event-driven engine (see ``fast.py``).
+
+    The saved state is ``R, theta, P, rcount, fstate, istate``; the failure
+    queue is scratch, rebuilt from ``P`` after a restore.
+    """
 
     name = "fast"
-    array_specs = {"R": np.float64, "theta": np.float64, "rcount": np.int64,
-                   "heap_key": np.float64, "heap_idx": np.int64,
+    array_specs = {"R": np.float64, "theta": np.float64, "P": np.float64, "rcount": np.int64,
                    "fstate": np.float64, "istate": np.int64}
 
     def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
@@ -136,16 +140,25 @@ class _FastEngine:
         self.params, self.key, self.jdepth = params, key, jdepth
         self.R = np.empty(n)
         self.theta = np.empty(n)
+        self.P = np.empty(n)
         self.rcount = np.empty(n, dtype=np.int64)
-        self.heap_key = np.empty(n)
-        self.heap_idx = np.empty(n, dtype=np.int64)
-        self.failed = np.empty(n, dtype=np.int64)
         self.fstate = np.zeros(fast.FSTATE_LEN)
         self.istate = np.zeros(fast.ISTATE_LEN, dtype=np.int64)
+        # Scratch: the failure queue and the list of springs failed in a step.
+        window = params.theta_low + params.theta_span
+        self.buckets = use_buckets(params.theta_low, params.theta_span)
+        n_buckets = bucket_count(n) if self.buckets else 1
+        self.inv_w = bucket_inverse_width(window, n_buckets) if self.buckets else 0.0
+        self.failed = np.empty(n, dtype=np.int64)
+        self.link = np.empty(n if self.buckets else 0, dtype=np.int64)
+        self.head = np.empty(n_buckets if self.buckets else 0, dtype=np.int64)
+        self.hk = np.empty(0 if self.buckets else n)
+        self.hi = np.empty(0 if self.buckets else n, dtype=np.int64)
+        self.q = np.zeros(Q_LEN, dtype=np.int64)
         # Offsets are dropped once U passes a few threshold widths.
-        self.rebase_at = 8.0 * (params.theta_low + params.theta_span)
-        fast.fast_init(self.R, self.theta, self.rcount, self.heap_key, self.heap_idx, self.fstate,
-                       self.istate, key, params.theta_low, params.theta_span, params.ambient_force)
+        self.rebase_at = 8.0 * window
+        fast.fast_init(self.R, self.theta, self.P, self.rcount, self.fstate, self.istate, key,
+                       params.theta_low, params.theta_span, params.ambient_force)
 
     @property
     def step_count(self) -> int:
@@ -154,8 +167,9 @@ class _FastEngine:
     def run(self, K, dU, n_steps, force_every, force_origin, force_out, record, rec, stats):
         p = self.params
         return fast.fast_run(
-            self.R, self.theta, self.rcount, self.jdepth, self.heap_key, self.heap_idx, self.failed,
-            self.fstate, self.istate, self.key, p.k0, K, dU, p.theta_low, p.theta_span,
+            self.R, self.theta, self.P, self.rcount, self.jdepth, self.failed, self.buckets, self.head,
+            self.link, self.hk, self.hi, self.inv_w, self.q, self.fstate, self.istate, self.key,
+            p.k0, K, dU, p.theta_low, p.theta_span,
             p.depth_sum, p.ambient_force, self.rebase_at, n_steps, force_every, force_origin,
             force_out, record, rec[0], rec[1], rec[2], rec[3], stats)
 
@@ -177,42 +191,35 @@ class _FastEngine:
         return self.theta.copy()
 
     def check(self) -> None:
-        from .heap import is_heap
-
         n = self.params.n_springs
-        if int(self.istate[fast.I_HEAP_SIZE]) != n:
-            raise ValueError(f"state: heap size must equal the number of springs {n}")
-        if not np.array_equal(np.sort(self.heap_idx), np.arange(n)):
-            raise ValueError("state: heap_idx must be a permutation of the spring indices")
-        for name in ("R", "theta", "heap_key", "fstate"):
+        for name in ("R", "theta", "P", "fstate"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"state: {name} must be finite")
         if self.istate[fast.I_LOAD_STEPS] < 0 or self.fstate[fast.F_DU] < 0:
             raise ValueError("state: loading counters must be non-negative")
-        if not is_heap(self.heap_key, self.heap_idx, n):
-            raise ValueError("state: heap_key/heap_idx do not form a heap")
         p = self.params
         lo, hi = p.theta_low, p.theta_low + p.theta_span
         if np.any(self.theta < lo) or np.any(self.theta > hi):
             raise ValueError(f"state: theta must lie in [{lo:g}, {hi:g}]")
-        if self.heap_key[0] <= self._u():
+        U = self._u()
+        if np.min(self.P) <= U:
             raise ValueError("state: every spring must be below its threshold between steps")
         u = counter_uniform_array(self.key, np.arange(n, dtype=np.int64), self.rcount)
         if np.any(np.abs(self.theta - (lo + p.theta_span * u)) > 4 * _EPS * hi):
             raise ValueError("state: theta does not match the draws for this seed and the reset counts "
                              "rcount (corrupt, or saved under another seed)")
-        U = self._u()
-        # R and heap_key are shifted together by every rebase: a few roundings at most.
+        # R and P are shifted together by every rebase: a few roundings at most.
         tol = 64 * _EPS * max(abs(U), float(np.max(np.abs(self.R))), hi)
         if np.any(self.R > U + tol):
             raise ValueError("state: R must not exceed the current compression U (negative compression)")
-        if np.any(np.abs(self.heap_key - (self.R[self.heap_idx] + self.theta[self.heap_idx])) > tol):
-            raise ValueError("state: heap_key must equal R + theta of the spring it indexes")
-        if self.fstate[fast.F_P_MAX] < np.max(self.heap_key):
-            raise ValueError("state: fstate P_max must bound every heap_key")
+        if np.any(np.abs(self.P - (self.R + self.theta)) > tol):
+            raise ValueError("state: P must equal R + theta for every spring")
+        if self.fstate[fast.F_P_MAX] < np.max(self.P):
+            raise ValueError("state: fstate P_max must bound every P")
         force, exact = self.force(), self.force_exact()
         if not abs(force - exact) <= 1e-6 * max(abs(force), abs(exact)):
             raise ValueError(f"state: the kept force {force!r} does not match the springs ({exact!r})")
+        self.istate[fast.I_QUEUE_READY] = 0  # rebuild the scratch queue from P on the next run
 
 
 _ENGINE_CLASSES = {"fast": _FastEngine, "reference": _ReferenceEngine}
@@ -349,6 +356,8 @@ class Simulator:
     def get_state(self) -> dict[str, Any]:
         """A versioned plain mapping (str, numbers and numpy arrays) of the full state."""
         arrays = {name: getattr(self._state, name).copy() for name in self._state.array_specs}
+        if self.engine == "fast":
+            arrays["istate"][fast.I_QUEUE_READY] = 0  # the queue is scratch, not state
         return {"format": STATE_FORMAT, "version": STATE_VERSION, "engine": self.engine,
                 "seed": self.seed, "params": self.params.as_dict(),
                 "controls": {"K": self.K, "v": self.v, "dt": self.dt}, "arrays": arrays}
