@@ -12,8 +12,9 @@ from .vector import JamDragVectorEnv
 
 __version__ = "0.1.0"
 
-#: Decisions per episode: about 10 sawtooth cycles of the default scene at K = 1.
-MAX_EPISODE_STEPS = 400
+#: Decisions per episode: 2000 time units, about 5 sawtooth cycles of the default scene at K = 1
+#: and 50 at the neutral K = 10.
+MAX_EPISODE_STEPS = 1000
 
 if "JamDrag-v0" not in registry:
     register(

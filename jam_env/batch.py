@@ -24,6 +24,7 @@ from numba import njit, prange
 from .physics import fast
 from .physics.failure_queue import Q_LEN
 from .physics.kernels_common import (
+    STAT_FORCE_MAX,
     STAT_FORCE_SUM,
     STAT_SIZE_SQ_SUM,
     STAT_SLIP_SQ_SUM,
@@ -156,10 +157,14 @@ def finish_decision(cfg, K, v, n_sub, force_now, stats, hist, obs, terms, out):
     out[OUT_SUBSTEPS] = n_sub
     out[OUT_FORCE] = force_now
     out[OUT_MEAN_FORCE] = mean_force
-    for i in range(STATS_LEN):
-        out[OUT_STATS + i] = stats[i]
     terminated = cfg[C_TERMINATE_SPANNING] != 0.0 and stats[STAT_SPANNING] > 0.0
     return reward, terminated
+
+
+@njit(cache=True, inline="always")
+def clear_stats(stats):
+    stats[:] = 0.0
+    stats[STAT_FORCE_MAX] = -np.inf
 
 
 @njit(cache=True, inline="always")
@@ -187,33 +192,30 @@ def write_obs(cfg, hist, mean_norm, K, v, obs):
 
 @njit(cache=True)
 def run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_steps, stats, record, rec_step,
-               rec_size, rec_slip, rec_depth):
+               rec_size, rec_slip, rec_depth, no_force):
     """``fast_run`` on row ``e``; returns ``(steps_done, records)``."""
     fs, R, theta, P, hk, ist, rcount, failed, link, hi, q, head = _rows(fbuf, ibuf, e, n, cfg)
-    dummy_force = np.empty(0)
     return fast.fast_run(R, theta, P, rcount, jdepth, failed, cfg[C_BUCKETS] != 0.0, head, link, hk, hi,
                          cfg[C_INV_W], q, fs, ist, key, cfg[C_K0], K, dU, cfg[C_THETA_LOW], cfg[C_THETA_SPAN],
-                         np.int64(cfg[C_DEPTH_SUM]), cfg[C_F0], cfg[C_REBASE_AT], n_steps, 0, 0, dummy_force, record,
+                         np.int64(cfg[C_DEPTH_SUM]), cfg[C_F0], cfg[C_REBASE_AT], n_steps, 0, 0, no_force, record,
                          rec_step, rec_size, rec_slip, rec_depth, stats)
 
 
 @njit(cache=True)
-def env_decision(fbuf, ibuf, e, jdepth, key, cfg, a0, a1, hist, obs, terms, out):
+def env_decision(fbuf, ibuf, e, jdepth, key, cfg, a0, a1, hist, obs, terms, out, no_i, no_f):
     """One decision of env ``e`` without avalanche records; returns ``(reward, terminated)``."""
     n = jdepth.shape[0]
     K, v = controls_from_action(cfg, a0, a1)
     n_sub, dU = plan_decision(cfg, K, v)
-    stats = np.zeros(STATS_LEN)
-    empty_i = np.empty(0, dtype=np.int64)
-    empty_f = np.empty(0)
-    run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_sub, stats, False,
-               empty_i, empty_i, empty_f, empty_i)
+    stats = out[OUT_STATS:OUT_STATS + STATS_LEN]  # accumulated in place: no allocation per step
+    clear_stats(stats)
+    run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_sub, stats, False, no_i, no_i, no_f, no_i, no_f)
     return finish_decision(cfg, K, v, n_sub, current_force(fbuf[e, 0:4], ibuf[e, 0:3], cfg), stats, hist, obs,
                            terms, out)
 
 
 @njit(cache=True)
-def env_reset(fbuf, ibuf, e, jdepth, key, cfg, phase, hist, obs, terms, out):
+def env_reset(fbuf, ibuf, e, jdepth, key, cfg, phase, hist, obs, terms, out, no_i, no_f):
     """Fresh springs, burn-in to the stationary state, then fill the history.
 
     Burn-in loads the springs by ``(burn_in + phase)`` threshold widths
@@ -228,44 +230,60 @@ def env_reset(fbuf, ibuf, e, jdepth, key, cfg, phase, hist, obs, terms, out):
     K, v = controls_from_action(cfg, 0.0, 0.0)
     width = cfg[C_THETA_LOW] + cfg[C_THETA_SPAN]
     n_burn = np.int64(math.ceil((cfg[C_BURN_IN] + phase) * width / cfg[C_MAX_DU]))
-    stats = np.zeros(STATS_LEN)
-    empty_i = np.empty(0, dtype=np.int64)
-    empty_f = np.empty(0)
-    run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, cfg[C_MAX_DU], n_burn, stats, False,
-               empty_i, empty_i, empty_f, empty_i)
+    stats = out[OUT_STATS:OUT_STATS + STATS_LEN]
+    clear_stats(stats)
+    run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, cfg[C_MAX_DU], n_burn, stats, False, no_i, no_i, no_f, no_i,
+               no_f)
     force_now = current_force(fs, ist, cfg)
     for i in range(hist.shape[0]):
         hist[i] = (force_now - cfg[C_F0]) / cfg[C_FORCE_SCALE]
     for _ in range(hist.shape[0]):
-        env_decision(fbuf, ibuf, e, jdepth, key, cfg, 0.0, 0.0, hist, obs, terms, out)
+        env_decision(fbuf, ibuf, e, jdepth, key, cfg, 0.0, 0.0, hist, obs, terms, out, no_i, no_f)
+
+
+@njit(cache=True)
+def step_or_reset(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards, terms, out,
+                  terminated, e, no_i, no_f):
+    """Env ``e``: ``mode[e]`` 0 leaves it, 1 steps it, 2 resets it (reward 0)."""
+    if mode[e] == 0:
+        return
+    if mode[e] == 2:
+        env_reset(fbuf, ibuf, e, jdepth, keys[e], cfg, phases[e], hist[e], obs[e], terms[e], out[e], no_i, no_f)
+        rewards[e] = 0.0
+        terminated[e] = False
+    else:
+        a1 = actions[e, 1] if actions.shape[1] > 1 else 0.0
+        rewards[e], terminated[e] = env_decision(fbuf, ibuf, e, jdepth, keys[e], cfg, actions[e, 0], a1,
+                                                 hist[e], obs[e], terms[e], out[e], no_i, no_f)
 
 
 @njit(cache=True, parallel=True)
-def batch_step(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards,
-               terms, out, terminated):
-    """In one compiled call, per env: ``mode`` 0 leaves it, 1 steps it, 2 resets it."""
+def batch_step(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards, terms, out, terminated):
+    """All envs in one compiled call, spread over numba's threads."""
     for e in prange(fbuf.shape[0]):
-        if mode[e] == 0:
-            continue
-        if mode[e] == 2:
-            env_reset(fbuf, ibuf, e, jdepth, keys[e], cfg, phases[e], hist[e], obs[e], terms[e], out[e])
-            rewards[e] = 0.0
-            terminated[e] = False
-        else:
-            a1 = actions[e, 1] if actions.shape[1] > 1 else 0.0
-            rewards[e], terminated[e] = env_decision(fbuf, ibuf, e, jdepth, keys[e], cfg, actions[e, 0], a1,
-                                                     hist[e], obs[e], terms[e], out[e])
+        step_or_reset(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards, terms, out,
+                      terminated, e, ibuf[e, 0:0], fbuf[e, 0:0])
+
+
+@njit(cache=True)
+def batch_step_serial(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards, terms, out,
+                      terminated):
+    """All envs in one compiled call on the calling thread (no thread pool)."""
+    for e in range(fbuf.shape[0]):
+        step_or_reset(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards, terms, out,
+                      terminated, e, ibuf[e, 0:0], fbuf[e, 0:0])
 
 
 @njit(cache=True)
 def single_step(fbuf, ibuf, jdepth, key, cfg, a0, a1, hist, obs, terms, out):
     """Serial step of env 0 (the single environment)."""
-    return env_decision(fbuf, ibuf, 0, jdepth, key, cfg, a0, a1, hist[0], obs[0], terms[0], out[0])
+    return env_decision(fbuf, ibuf, 0, jdepth, key, cfg, a0, a1, hist[0], obs[0], terms[0], out[0],
+                        ibuf[0, 0:0], fbuf[0, 0:0])
 
 
 @njit(cache=True)
 def single_reset(fbuf, ibuf, jdepth, key, cfg, phase, hist, obs, terms, out):
-    env_reset(fbuf, ibuf, 0, jdepth, key, cfg, phase, hist[0], obs[0], terms[0], out[0])
+    env_reset(fbuf, ibuf, 0, jdepth, key, cfg, phase, hist[0], obs[0], terms[0], out[0], ibuf[0, 0:0], fbuf[0, 0:0])
 
 
 class DragBatch:

@@ -73,7 +73,8 @@ class JamDragEnv(gym.Env):
     load, fail and shed their load onto the others (eqs. 1-3); the drag force
     ``F(t)`` is a sawtooth of slow linear rises and system-spanning avalanches.
     The agent sets the stop stiffness ``K``, the pulling velocity ``v``, or both,
-    once per decision of ``decision_time`` time units.  The physics is exact
+    once per decision of ``decision_time`` time units (default 2: a sawtooth cycle
+    spans about 200 decisions at ``K = 1``, 20 at the neutral ``K = 10`` and 2 at ``K = 100``).  The physics is exact
     (event-driven engine, see ``jam_env.physics.fast``); each decision is
     resolved into sub-steps with compression ``dU <= max_compression_per_step``.
     A change of ``K`` or ``v`` applies from the next sub-step and keeps the
@@ -112,8 +113,10 @@ class JamDragEnv(gym.Env):
       avalanches, ``D`` the slip of the cylinder: large avalanches cost by the
       slip they cause (a spanning avalanche at ``K = 1`` costs about 0.6);
     * ``size`` (weight 0): minus ``sum (s/N)**2``, the avalanche sizes;
-    * ``progress`` (weight 0.5): ``v/v_scene``, the medium's advance past the cylinder (a
-      constant under stiffness control; without it, velocity control would simply stop).
+    * ``progress`` (weight 1): ``v/v_scene``, the medium's advance past the cylinder.  A
+      constant under stiffness control.  Under velocity control its weight must outweigh
+      the drag and slips that pulling costs (in the default scene a weight below about
+      0.57 makes "pull to the next avalanche, then park at ``v = 0``" the best policy).
 
     A penalty on ``s`` alone rewards little control: a spanning avalanche resets
     all ``N`` springs whatever ``K`` is.  What the controller changes is the slip
@@ -129,14 +132,15 @@ class JamDragEnv(gym.Env):
     ## Episode End
 
     Truncation only by the ``TimeLimit`` of the registration
-    (``max_episode_steps=400`` decisions, about 10 sawtooth cycles at ``K = 1``).
+    (``max_episode_steps=1000`` decisions, 2000 time units: about 5 sawtooth cycles at
+    ``K = 1``, 50 at ``K = 10``).
     Termination only with ``terminate_on_spanning=True``: the episode ends at
     the first system-spanning avalanche.
 
     ## Arguments
 
     ``gym.make("JamDrag-v0", control="stiffness", scene="default", params=None,
-    decision_time=10.0, history_length=16, K_range=(1, 100), v_range=(0, 2),
+    decision_time=2.0, history_length=16, K_range=(1, 100), v_range=(0, 2),
     max_compression_per_step=None, reward_weights=None, burn_in=3.0,
     terminate_on_spanning=False, render_mode=None)``
 

@@ -51,13 +51,13 @@ class TaskConfig:
 
     params: DragParams
     control: str = "stiffness"
-    decision_time: float = 10.0
+    decision_time: float = 2.0
     history_length: int = 16
     K_range: tuple[float, float] = (1.0, 100.0)
     v_range: tuple[float, float] = (0.0, 2.0)
     max_compression_per_step: float | None = None
     max_substeps: int = 10**9
-    reward_weights: tuple[float, float, float, float] = (1.0, 25.0, 0.0, 0.5)
+    reward_weights: tuple[float, float, float, float] = (1.0, 25.0, 0.0, 1.0)
     burn_in: float = 3.0
     terminate_on_spanning: bool = False
 
@@ -65,7 +65,7 @@ class TaskConfig:
     @classmethod
     def from_kwargs(cls, *, control: str = "stiffness", scene: str = "default",
                     params: DragParams | dict[str, Any] | None = None,
-                    decision_time: float = 10.0, history_length: int = 16,
+                    decision_time: float = 2.0, history_length: int = 16,
                     K_range: tuple[float, float] = (1.0, 100.0),
                     v_range: tuple[float, float] = (0.0, 2.0),
                     max_compression_per_step: float | None = None,

@@ -33,6 +33,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
     Args:
         num_envs: number of sub-environments.
         max_episode_steps: truncation after this many decisions (None: never).
+        parallel: spread the sub-environments over numba's threads (results are
+            identical either way); ``False`` avoids competing for cores with, e.g.,
+            a learner's own threads.
         render_mode: None or ``"rgb_array"`` (frames of every sub-environment).
         **kwargs: task arguments of ``JamDragEnv``.
 
@@ -43,7 +46,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
     metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP, "render_fps": 30}
 
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
-                 render_mode: str | None = None, **kwargs: Any) -> None:
+                 render_mode: str | None = None, parallel: bool = True, **kwargs: Any) -> None:
         self.num_envs = _check_int("num_envs", num_envs, 1, 1 << 20)
         if max_episode_steps is not None:
             max_episode_steps = _check_int("max_episode_steps", max_episode_steps, 1, 1 << 62)
@@ -53,6 +56,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             self.config = TaskConfig.from_kwargs(**kwargs)
         except TypeError as err:
             raise ValueError(f"JamDragVectorEnv: {err}") from None
+        if not isinstance(parallel, bool):
+            raise ValueError(f"parallel must be a bool; got {parallel!r}")
+        self._kernel = batch.batch_step if parallel else batch.batch_step_serial
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         self.single_action_space, self.single_observation_space = make_spaces(self.config)
@@ -129,7 +135,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             rng = self._rngs[e]
             b.keys[e] = np.uint64(seed_key(np.uint64(int(rng.integers(0, 2**63)))))
             phases[e] = rng.random()
-        batch.batch_step(b.fbuf, b.ibuf, b.jdepth, b.keys, b.cfg, actions, mode, phases, b.hist,
+        self._kernel(b.fbuf, b.ibuf, b.jdepth, b.keys, b.cfg, actions, mode, phases, b.hist,
                          b.obs, b.rewards, b.terms, b.out, b.terminated)
         if self._renderers is not None:
             for e in np.flatnonzero(resetting):

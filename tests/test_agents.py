@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import jam_env
+
 pytest.importorskip("stable_baselines3")
 
 from agents.baselines import (  # noqa: E402
@@ -115,4 +117,5 @@ def test_threshold_rule_switches_on_force():
     assert rule(obs).tolist() == [[1.0], [-1.0]]
     stats = run_episodes(ConstantController([0.0]), n_episodes=2, seed=3, num_envs=2, max_episode_steps=20,
                          control="velocity")
-    assert stats.returns.shape == (2,) and np.all(stats.progress == pytest.approx(20 * 10.0))
+    decision_time = jam_env.TaskConfig.from_kwargs().decision_time  # v = 1 at the neutral action
+    assert stats.returns.shape == (2,) and np.all(stats.progress == pytest.approx(20 * decision_time))

@@ -72,15 +72,15 @@ def test_same_seed_same_trajectory_and_different_seed_differs():
 
 @pytest.mark.parametrize("control", CONTROLS)
 def test_make_and_make_vec_1_are_equivalent(control):
-    env = gym.make("JamDrag-v0", control=control, **SHORT)
-    venv = gym.make_vec("JamDrag-v0", num_envs=1, control=control, **SHORT)
+    env = gym.make("JamDrag-v0", control=control, max_episode_steps=25, **SHORT)
+    venv = gym.make_vec("JamDrag-v0", num_envs=1, control=control, max_episode_steps=25, **SHORT)
     assert isinstance(venv.unwrapped, jam_env.JamDragVectorEnv)
     rng = np.random.default_rng(3)
     obs, _ = env.reset(seed=9)
     vobs, _ = venv.reset(seed=9)
     np.testing.assert_array_equal(vobs[0], obs)
     done = False
-    for _ in range(450):  # crosses the 400-step time limit: next-step autoreset
+    for _ in range(60):  # crosses the 25-step time limit twice: next-step autoreset
         a = rng.uniform(-1, 1, size=env.action_space.shape).astype(np.float32)
         vobs, vr, vterm, vtrunc, vinfo = venv.step(a[None, :])
         if done:
@@ -239,3 +239,18 @@ def test_terminate_on_spanning_option():
     env = JamDragEnv(params={"H": 40})
     env.reset(seed=0)
     assert not any(env.step(np.array([1.0], dtype=np.float32))[2] for _ in range(100))
+
+
+def test_vector_env_serial_and_parallel_kernels_agree():
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-1, 1, (30, 4, 1))
+    runs = []
+    for parallel in (True, False):
+        venv = jam_env.JamDragVectorEnv(4, max_episode_steps=12, parallel=parallel, **SHORT)
+        obs, _ = venv.reset(seed=3)
+        trace = [obs]
+        for a in actions:
+            obs, rewards, *_ = venv.step(a)
+            trace.extend([obs, rewards[:, None]])
+        runs.append(np.concatenate(trace, axis=1))
+    np.testing.assert_array_equal(runs[0], runs[1])

@@ -12,7 +12,9 @@ has compression ``x_n = U - R_n`` and force ``f0*j + k0*j*x_n``; it fails once
   reaches the same fixed point as the paper's parallel sweeps:
   ``D = sum_B k_n x_n / (K + k_t - k_B)`` (``k_t - k_B`` kept as an exact
   integer depth sum, so ``K << k_t`` loses no precision);
-* handles a system-spanning avalanche in bulk, O(N) with a queue rebuild;
+* finishes a large cascade with Gauss-Seidel sweeps over all springs (the same
+  fixed point, as the slip only grows) and a system-spanning avalanche in bulk,
+  O(N) with a queue rebuild;
 * subtracts a common offset from ``U`` and every ``R_n`` (free after a spanning
   avalanche, O(N) otherwise) so that float64 resolution does not decay.
 
@@ -31,6 +33,9 @@ from numba import njit
 from .failure_queue import queue_build, queue_peek, queue_pop, queue_push
 from .kernels_common import add_avalanche, add_force_steps, write_record
 from .rng import counter_uniform
+
+#: Cascades that reach this many failures finish with O(N) sweeps instead of queue pops.
+SWEEP_AFTER = 32
 
 # Slots of the float state vector.
 F_U_ANCHOR = 0  #: U at the last event (cells)
@@ -112,7 +117,8 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
     slip = 0.0
     n_failed = 0
     spanning = False
-    while True:
+    swept = False
+    while True:  # failures in threshold order, while the cascade is small
         reach = U + slip
         if reach >= p_max or n == -1:  # every remaining spring fails: finish in bulk
             spanning = True
@@ -126,7 +132,31 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
         slip = k0 * released / (K + k0 * unreset_depth_sum)
         failed[n_failed] = n
         n_failed += 1
+        if n_failed == SWEEP_AFTER and n_springs > 4 * SWEEP_AFTER:
+            swept = True
+            break
         n, prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
+    if swept:
+        # A large cascade: Gauss-Seidel sweeps over all springs reach the same fixed point
+        # (the slip only grows) in O(N) per sweep; failed springs are marked with P = inf.
+        for b in range(n_failed):
+            P[failed[b]] = np.inf
+        while not spanning:
+            caught = 0
+            for m in range(n_springs):
+                if P[m] <= U + slip:
+                    P[m] = np.inf
+                    j = jdepth[m]
+                    released += j * (U - R[m])
+                    unreset_depth_sum -= j
+                    slip = k0 * released / (K + k0 * unreset_depth_sum)
+                    failed[n_failed] = m
+                    n_failed += 1
+                    caught += 1
+            if n_failed == n_springs or U + slip >= p_max:
+                spanning = True
+            elif caught == 0:
+                break
     if spanning:
         released = 0.0
         for m in range(n_springs):
@@ -143,9 +173,12 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
         t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
         theta[n] = t
         P[n] = end + t
-        queue_push(P, buckets, head, link, hk, hi, inv_w, q, n)
+        if not swept:
+            queue_push(P, buckets, head, link, hk, hi, inv_w, q, n)
         if P[n] > p_max:
             p_max = P[n]
+    if swept:
+        queue_build(P, buckets, head, link, hk, hi, inv_w, end, q)
     return n_failed, slip, depth, p_max, False
 
 
