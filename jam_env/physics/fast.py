@@ -103,14 +103,14 @@ def _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span):
 
 @njit(cache=True)
 def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, p_max,
-                 key, k0, K, theta_lo, theta_span, depth_sum):
-    """Relax a loaded state at compression ``U``; at least the queue's first spring must fail.
+                 key, k0, K, theta_lo, theta_span, depth_sum, n, prev):
+    """Relax a loaded state at compression ``U``; ``n`` (the queue's first spring, with its
+    list predecessor ``prev`` from ``queue_peek``) must fail.
 
     Returns ``(n_reset, slip, depth, p_max, spanning)``.  After a spanning
     avalanche the offset is reset: all ``R_n = 0`` and the caller must take ``U = 0``.
     """
     n_springs = R.shape[0]
-    n, prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
     depth = jdepth[n]
     released = 0.0  # sum_B j_n x_n (times k0 gives the released force)
     unreset_depth_sum = depth_sum
@@ -237,7 +237,7 @@ def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, i
     n_rec = 0
     while step < end:
         remaining = end - step
-        first, _ = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
+        first, first_prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
         m = _first_failure(u_anchor, m_load, dU, P[first], remaining)
         if m <= remaining and record and n_rec == cap:
             break
@@ -246,8 +246,8 @@ def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, i
             f_next = f_anchor + (m_load + 1) * rise
             add_force_steps(stats, f_next, rise, quiet)
             if force_every > 0:
-                first = (step // force_every + 1) * force_every
-                for s in range(first, step + quiet + 1, force_every):
+                first_sample = (step // force_every + 1) * force_every
+                for s in range(first_sample, step + quiet + 1, force_every):
                     force_out[s // force_every - force_origin - 1] = f_anchor + (m_load + s - step) * rise
             step += quiet
             m_load += quiet
@@ -260,7 +260,7 @@ def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, i
         force_loaded = f_anchor + m_load * rise
         n_reset, slip, depth, p_max, spanning = fast_cascade(
             U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, p_max,
-            key, k0, K, theta_lo, theta_span, depth_sum)
+            key, k0, K, theta_lo, theta_span, depth_sum, first, first_prev)
         m_load = 0
         if spanning:
             u_anchor = 0.0
