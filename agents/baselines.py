@@ -22,11 +22,17 @@ import numpy as np
 
 import jam_env
 from jam_env.task import TaskConfig
+from jam_env.vector import VECTOR_ONLY_KWARGS
 
 #: Seeds of the sweeps and rule tuning (PPO trains on ``--seed`` streams, below 10**6).
 TRAIN_SEED = 10_000
 #: First held-out evaluation seed; nothing trains or tunes on seeds at or above it.
 EVAL_SEED = 1_000_000_000
+
+
+def task_config(env_kwargs: dict) -> TaskConfig:
+    """The task settings in ``env_kwargs`` (vector-env options such as ``parallel`` left out)."""
+    return TaskConfig.from_kwargs(**{k: v for k, v in env_kwargs.items() if k not in VECTOR_ONLY_KWARGS})
 
 
 # ------------------------------------------------------------------ controllers
@@ -123,7 +129,7 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
                  progress_bar: Any = None,
                  **env_kwargs: Any) -> EpisodeStats:
     """Play ``n_episodes`` full episodes; episode ``i`` uses seed ``seed + i`` (deterministic)."""
-    config = TaskConfig.from_kwargs(**env_kwargs)
+    config = task_config(env_kwargs)
     out: dict[str, list[np.ndarray]] = {k: [] for k in (
         "returns", "progress", "slip_max", "mean_force", "force_dist", "spanning")}
     terms: dict[str, list[np.ndarray]] = {t: [] for t in jam_env.REWARD_TERMS}
@@ -192,7 +198,7 @@ def sweep_constant(*, n_episodes: int = 8, points: int = 9, seed: int = TRAIN_SE
                    max_episode_steps: int = jam_env.MAX_EPISODE_STEPS, verbose: bool = False,
                    **env_kwargs: Any) -> dict[str, Any]:
     """Best constant action over a grid, by mean return on training seeds."""
-    dim = TaskConfig.from_kwargs(**env_kwargs).action_dim
+    dim = task_config(env_kwargs).action_dim
     grid = action_grid(dim, points)
 
     def score(action):
@@ -214,7 +220,7 @@ def tune_threshold_rule(*, n_episodes: int = 8, thresholds: Sequence[float] | No
 
     With ``control="both"`` the rule acts on both controls together.
     """
-    config = TaskConfig.from_kwargs(**env_kwargs)
+    config = task_config(env_kwargs)
     dim = config.action_dim
     index = config.history_length - 1
     if thresholds is None:

@@ -38,6 +38,7 @@ from .baselines import (
     parse_env_overrides,
     run_episodes,
     sweep_constant,
+    task_config,
     tune_threshold_rule,
 )
 
@@ -97,7 +98,7 @@ def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str
              tune_episodes: int = 8, num_envs: int = 16, verbose: bool = True) -> dict[str, Any]:
     """Evaluate every controller on the same held-out seeds; returns numbers and force traces."""
     kwargs = {**(env_kwargs or {}), "control": control}
-    dim = jam_env.TaskConfig.from_kwargs(**kwargs).action_dim
+    dim = task_config(kwargs).action_dim
     if baselines is None:
         if verbose:
             print(f"[{control}] sweeping constants and tuning the threshold rule on training seeds", flush=True)

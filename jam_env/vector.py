@@ -18,6 +18,8 @@ from .physics.rng import seed_key
 from .task import REWARD_TERMS, TaskConfig
 
 MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
+#: Keyword arguments of the vector env that are not task settings (``TaskConfig``).
+VECTOR_ONLY_KWARGS = ("parallel",)
 
 
 class JamDragVectorEnv(gym.vector.VectorEnv):
