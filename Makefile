@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install run test lint bench reproduce clean
+.PHONY: install run test lint bench reproduce clean clean-cache
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,5 +31,10 @@ bench: $(STAMP)
 reproduce: $(STAMP)
 	$(PY) -m jam_env reproduce --out runs/reproduce
 
-clean:
+# numba's on-disk cache tracks each kernel's own file only: after editing a kernel
+# module that others inline (physics/*.py), drop the cache.
+clean-cache:
+	find jam_env -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-cache
 	rm -rf $(VENV) runs

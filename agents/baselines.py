@@ -118,6 +118,7 @@ class EpisodeStats:
     mean_force: np.ndarray        # time-averaged normalised excess force (F - F0)/F_scale
     force_per_distance: np.ndarray  # the same force averaged over the medium's advance (work / distance)
     spanning: np.ndarray          # system-spanning avalanches (size s = N, every spring fails)
+    large: np.ndarray             # avalanches with s >= N/10
     terms: dict[str, np.ndarray]  # summed unweighted reward terms
     force_trace: np.ndarray       # normalised force (F - F0)/F_scale at each decision end, first episode
     K_trace: np.ndarray
@@ -131,7 +132,7 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
     """Play ``n_episodes`` full episodes; episode ``i`` uses seed ``seed + i`` (deterministic)."""
     config = task_config(env_kwargs)
     out: dict[str, list[np.ndarray]] = {k: [] for k in (
-        "returns", "progress", "slip_max", "mean_force", "force_dist", "spanning")}
+        "returns", "progress", "slip_max", "mean_force", "force_dist", "spanning", "large")}
     terms: dict[str, list[np.ndarray]] = {t: [] for t in jam_env.REWARD_TERMS}
     traces: dict[str, list[float]] = {"force": [], "K": [], "v": []}
     f0 = config.params.ambient_force
@@ -144,6 +145,7 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
         prog = np.zeros(n)
         smax = np.zeros(n)
         span = np.zeros(n)
+        large = np.zeros(n)
         work = np.zeros(n)
         tsum = {t: np.zeros(n) for t in jam_env.REWARD_TERMS}
         for _ in range(max_episode_steps):
@@ -153,6 +155,7 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
             prog += info["v"] * config.decision_time
             smax = np.maximum(smax, info["avalanche_slip_max"])
             span += info["avalanche_spanning"]
+            large += info["avalanche_large"]
             work += -info["reward_force"] * info["v"] * config.decision_time
             for t in jam_env.REWARD_TERMS:
                 tsum[t] += info[f"reward_{t}"]
@@ -169,12 +172,14 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
         # The force term is minus the time-averaged normalised excess force (F - F0)/F_scale.
         out["mean_force"].append(-tsum["force"] / max_episode_steps)
         out["spanning"].append(span)
+        out["large"].append(large)
         out["force_dist"].append(np.where(prog > 0, work / np.maximum(prog, 1e-300), np.nan))
         for t in jam_env.REWARD_TERMS:
             terms[t].append(tsum[t])
     cat = {k: np.concatenate(v) for k, v in out.items()}
     return EpisodeStats(returns=cat["returns"], progress=cat["progress"], slip_max=cat["slip_max"],
                         mean_force=cat["mean_force"], force_per_distance=cat["force_dist"], spanning=cat["spanning"],
+                        large=cat["large"],
                         terms={t: np.concatenate(v) for t, v in terms.items()},
                         force_trace=np.array(traces["force"]), K_trace=np.array(traces["K"]),
                         v_trace=np.array(traces["v"]))

@@ -9,7 +9,7 @@ Reported per controller: mean episode return with a 95% t confidence interval,
 progress (medium advance per episode), the largest slip, the mean excess force
 ``(F - F0)/F_scale`` (time average), the same force averaged over distance
 (drag work per unit advance), and the count of avalanches of size
-``s = N`` (system-spanning; the env reports per-avalanche counts only at this size).
+``s >= N/10`` (the env's ``large`` count) and ``s = N`` (system-spanning).
 
     python -m agents.evaluate --model runs/ppo_stiffness --json eval.json
 """
@@ -88,7 +88,7 @@ def summarise(stats) -> dict[str, Any]:
             "progress_mean": float(stats.progress.mean()), "slip_max": float(stats.slip_max.max()),
             "slip_max_mean": float(stats.slip_max.mean()), "mean_force": float(stats.mean_force.mean()),
             "force_per_distance": float(np.nanmean(stats.force_per_distance)),
-            "spanning_mean": float(stats.spanning.mean()),
+            "spanning_mean": float(stats.spanning.mean()), "large_mean": float(stats.large.mean()),
             "terms_mean": {k: float(v.mean()) for k, v in stats.terms.items()},
             "episodes": len(stats.returns)}
 
@@ -132,8 +132,8 @@ def markdown_table(results: dict[str, Any]) -> str:
     lines = [f"control = `{results['control']}`, {results['episodes']} held-out episodes "
              f"(seeds {results['seed']}...)", "",
              "| controller | return (95% CI) | progress | largest slip | mean excess force | force per distance |"
-             " spanning avalanches | setting |",
-             "|---|---|---|---|---|---|---|---|"]
+             " avalanches s >= N/10 | spanning (s = N) | setting |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, r in results["controllers"].items():
         setting = r.get("setting", {})
         if "threshold" in setting:
@@ -145,7 +145,7 @@ def markdown_table(results: dict[str, Any]) -> str:
         lines.append(f"| {name} | {r['return_mean']:.1f} [{r['return_ci95'][0]:.1f}, {r['return_ci95'][1]:.1f}] | "
                      f"{r['progress_mean']:.0f} | {r['slip_max']:.3g} | {r['mean_force']:.3f} | "
                      f"{r['force_per_distance']:.3f} | "
-                     f"{r['spanning_mean']:.1f} | {desc} |")
+                     f"{r['large_mean']:.1f} | {r['spanning_mean']:.1f} | {desc} |")
     return "\n".join(lines) + "\n"
 
 

@@ -82,3 +82,18 @@ def test_slip_order_independence_formula():
         assert out.avalanches["size"][0] == reset.sum()
         assert out.avalanches["slip"][0] == pytest.approx(expected, rel=1e-9)
         checked += 1
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_run_statistics_match_the_records(engine):
+    params = DragParams.paper(d=2, H=50)
+    run = simulate(params, 100_000, seed=3, engine=engine, force_every=1)
+    av, st = run.avalanches, run.stats
+    assert st["avalanches"] == len(av) and st["resets"] == av["size"].sum()
+    assert st["spanning"] == np.sum(av["size"] == params.n_springs) > 0
+    assert st["large"] == np.sum(10 * av["size"] >= params.n_springs) > st["spanning"]
+    assert st["size_max"] == av["size"].max() and st["slip_max"] == av["slip"].max()
+    assert st["size_sq_sum"] == np.sum(av["size"].astype(float) ** 2)
+    np.testing.assert_allclose(st["slip_sum"], av["slip"].sum(), rtol=1e-12)
+    np.testing.assert_allclose(st["force_sum"], run.force.sum(), rtol=1e-12)
+    assert st["force_max"] == pytest.approx(run.force.max(), rel=1e-12) and st["steps"] == 100_000

@@ -22,11 +22,15 @@ STAT_FORCE_MAX = 8  #: largest F after any step
 STAT_STEPS = 9  #: steps taken
 STAT_FORCE_DROP_SUM = 10  #: sum of K*D
 STAT_SIZE_SQ_SUM = 11  #: sum of s**2
-STATS_LEN = 12
+STAT_LARGE = 12  #: avalanches with s >= N/LARGE_DIVISOR
+STATS_LEN = 13
+
+#: An avalanche is "large" when it resets at least a tenth of the springs.
+LARGE_DIVISOR = 10
 
 STAT_NAMES = (
     "avalanches", "resets", "slip_sum", "slip_max", "size_max", "slip_sq_sum",
-    "spanning", "force_sum", "force_max", "steps", "force_drop_sum", "size_sq_sum",
+    "spanning", "force_sum", "force_max", "steps", "force_drop_sum", "size_sq_sum", "large",
 )
 
 
@@ -51,6 +55,8 @@ def add_avalanche(stats, size, slip, K, n_springs):
         stats[STAT_SIZE_MAX] = size
     if size == n_springs:
         stats[STAT_SPANNING] += 1.0
+    if size * LARGE_DIVISOR >= n_springs:
+        stats[STAT_LARGE] += 1.0
 
 
 @njit(cache=True, inline="always")

@@ -49,7 +49,8 @@ class RunResult:
         avalanches: structured array with fields ``step, size, slip, force_drop, depth``
             (``AVALANCHE_DTYPE``); empty if records were not requested.
         stats: totals over the run (``avalanches, resets, slip_sum, slip_max, size_max,
-            slip_sq_sum, spanning, force_sum, force_max, steps, force_drop_sum, size_sq_sum``).
+            slip_sq_sum, spanning, force_sum, force_max, steps, force_drop_sum, size_sq_sum,
+            large`` (avalanches with ``s >= N/10``)).
         start_step: global step count before the run.
         n_steps: steps simulated.
     """
