@@ -3,9 +3,10 @@
 Runs the paper's d=1, H=1000 scene for a number of sawtooth cycles with each
 engine (same seed, so both do identical physics), after a warm-up call that
 compiles the kernels, and prints simulated steps per second, their ratio and
-nanoseconds per spring reset.
+nanoseconds per spring reset.  Each figure is the best of ``--repeats`` runs,
+for both engines alike, since these machines are noisy.
 
-    python benchmarks/engine_speed.py [--cycles 100] [--reference-cycles 5]
+    python benchmarks/engine_speed.py [--cycles 100] [--reference-cycles 5] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -16,12 +17,16 @@ import time
 from jam_env import DragParams, Simulator
 
 
-def timed_run(params, engine, n_steps, force_every, record):
-    sim = Simulator(params, seed=1, engine=engine)
-    sim.advance(10, force_every=force_every, record_avalanches=record)  # compile / warm caches
-    start = time.perf_counter()
-    out = sim.advance(n_steps, force_every=force_every, record_avalanches=record)
-    return time.perf_counter() - start, out
+def timed_run(params, engine, n_steps, force_every, record, repeats):
+    """Best of ``repeats`` timings of the same run (same seed, so the same physics each time)."""
+    best = float("inf")
+    for _ in range(repeats):
+        sim = Simulator(params, seed=1, engine=engine)
+        sim.advance(10, force_every=force_every, record_avalanches=record)  # compile / warm caches
+        start = time.perf_counter()
+        out = sim.advance(n_steps, force_every=force_every, record_avalanches=record)
+        best = min(best, time.perf_counter() - start)
+    return best, out
 
 
 def main(argv=None):
@@ -30,6 +35,7 @@ def main(argv=None):
     parser.add_argument("--cycles", type=int, default=100, help="sawtooth cycles for the fast engine")
     parser.add_argument("--reference-cycles", type=int, default=5,
                         help="cycles for the reference engine (it costs O(N) per step)")
+    parser.add_argument("--repeats", type=int, default=3, help="timings per measurement; the best is kept")
     args = parser.parse_args(argv)
 
     params = DragParams.paper(H=args.H)
@@ -43,7 +49,7 @@ def main(argv=None):
                                           ("nothing recorded", 0, False)):
             if engine == "reference" and not record:
                 continue
-            seconds, out = timed_run(params, engine, n_steps, force_every, record)
+            seconds, out = timed_run(params, engine, n_steps, force_every, record, args.repeats)
             rows.append((engine, label, n_steps, seconds, out.stats["resets"], out.stats["spanning"]))
     print(f"paper scene d=1 H={args.H}, measured period {period:.0f} steps")
     print(f"{'engine':<10} {'recording':<28} {'steps':>12} {'seconds':>9} {'steps/s':>12} "

@@ -101,7 +101,7 @@ def _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span):
     return p_max
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, p_max,
                  key, k0, K, theta_lo, theta_span, depth_sum, n, prev):
     """Relax a loaded state at compression ``U``; ``n`` (the queue's first spring, with its
@@ -136,12 +136,37 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
             swept = True
             break
         n, prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
-    if swept:
-        # A large cascade: Gauss-Seidel sweeps over all springs reach the same fixed point
-        # (the slip only grows) in O(N) per sweep; failed springs are marked with P = inf.
+    if swept or spanning:
+        n_reset, slip, p_max, spanning = _large_cascade(
+            U, R, theta, P, rcount, jdepth, failed, n_failed, released, unreset_depth_sum, slip, spanning,
+            buckets, head, link, hk, hi, inv_w, q, p_max, key, k0, K, theta_lo, theta_span)
+        return n_reset, slip, depth, p_max, spanning
+    end = U + slip
+    for b in range(n_failed):
+        n = failed[b]
+        R[n] = end
+        rcount[n] += 1
+        t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
+        theta[n] = t
+        P[n] = end + t
+        queue_push(P, buckets, head, link, hk, hi, inv_w, q, n)
+        if P[n] > p_max:
+            p_max = P[n]
+    return n_failed, slip, depth, p_max, False
+
+
+@njit(cache=True)
+def _large_cascade(U, R, theta, P, rcount, jdepth, failed, n_failed, released, unreset_depth_sum, slip, spanning,
+                   buckets, head, link, hk, hi, inv_w, q, p_max, key, k0, K, theta_lo, theta_span):
+    """Finish a cascade that reached ``SWEEP_AFTER`` failures or spans the system (kept out of
+    the hot path).  Returns ``(n_reset, slip, p_max, spanning)``; the queue is rebuilt."""
+    n_springs = R.shape[0]
+    if not spanning:
+        # Gauss-Seidel sweeps over all springs reach the same fixed point (the slip only
+        # grows) in O(N) per sweep; failed springs are marked with P = inf.
         for b in range(n_failed):
             P[failed[b]] = np.inf
-        while not spanning:
+        while True:
             caught = 0
             for m in range(n_springs):
                 if P[m] <= U + slip:
@@ -155,7 +180,8 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
                     caught += 1
             if n_failed == n_springs or U + slip >= p_max:
                 spanning = True
-            elif caught == 0:
+                break
+            if caught == 0:
                 break
     if spanning:
         released = 0.0
@@ -164,7 +190,7 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
         slip = k0 * released / K
         p_max = _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span)
         queue_build(P, buckets, head, link, hk, hi, inv_w, 0.0, q)
-        return n_springs, slip, depth, p_max, True
+        return n_springs, slip, p_max, True
     end = U + slip
     for b in range(n_failed):
         n = failed[b]
@@ -173,16 +199,13 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
         t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
         theta[n] = t
         P[n] = end + t
-        if not swept:
-            queue_push(P, buckets, head, link, hk, hi, inv_w, q, n)
         if P[n] > p_max:
             p_max = P[n]
-    if swept:
-        queue_build(P, buckets, head, link, hk, hi, inv_w, end, q)
-    return n_failed, slip, depth, p_max, False
+    queue_build(P, buckets, head, link, hk, hi, inv_w, end, q)
+    return n_failed, slip, p_max, False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _first_failure(u_anchor, load_steps, dU, target, limit):
     """Smallest ``m >= 1`` with ``u_anchor + (load_steps+m)*dU >= target``, or ``limit+1``."""
     if dU <= 0.0:
