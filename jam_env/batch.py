@@ -23,6 +23,7 @@ from numba import njit, prange
 
 from .physics import fast
 from .physics.failure_queue import Q_LEN
+from .physics.jit import INLINE_KERNEL, KERNEL
 from .physics.kernels_common import (
     STAT_FORCE_MAX,
     STAT_FORCE_SUM,
@@ -79,7 +80,7 @@ def row_lengths(cfg: np.ndarray, n: int) -> tuple[int, int]:
     return 4 + 3 * n + heap, 3 + 3 * n + heap + Q_LEN + int(cfg[C_N_BUCKETS])
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def _rows(fbuf, ibuf, e, n, cfg):
     heap = 0 if cfg[C_BUCKETS] != 0.0 else n
     nb = np.int64(cfg[C_N_BUCKETS])
@@ -99,7 +100,7 @@ def _rows(fbuf, ibuf, e, n, cfg):
     return fs, R, theta, P, hk, ist, rcount, failed, link, hi, q, head
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def controls_from_action(cfg, a0, a1):
     """``(K, v)`` for actions in [-1, 1] (clipped): K log-linear in K_range, v linear in v_range."""
     control = cfg[C_CONTROL]
@@ -116,7 +117,7 @@ def controls_from_action(cfg, a0, a1):
     return K, v
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def plan_decision(cfg, K, v):
     """``(n_substeps, dU)``: the fewest sub-steps with ``dU <= max_compression_per_step``."""
     k_t = cfg[C_K0] * cfg[C_DEPTH_SUM]
@@ -128,12 +129,12 @@ def plan_decision(cfg, K, v):
     return np.int64(n), K * v * dt / denominator
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def current_force(fs, ist, cfg):
     return fs[fast.F_FORCE_ANCHOR] + ist[fast.I_LOAD_STEPS] * (cfg[C_K0] * cfg[C_DEPTH_SUM] * fs[fast.F_DU])
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def finish_decision(cfg, K, v, n_sub, force_now, stats, hist, obs, terms, out):
     """Observation, reward terms and per-env outputs from one decision's statistics.
 
@@ -161,20 +162,20 @@ def finish_decision(cfg, K, v, n_sub, force_now, stats, hist, obs, terms, out):
     return reward, terminated
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def clear_stats(stats):
     stats[:] = 0.0
     stats[STAT_FORCE_MAX] = -np.inf
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def push_history(hist, value):
     for i in range(hist.shape[0] - 1):
         hist[i] = hist[i + 1]
     hist[hist.shape[0] - 1] = value
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def write_obs(cfg, hist, mean_norm, K, v, obs):
     """``obs = [force history (oldest first), mean force of the decision, K feature, v feature]``."""
     top = (cfg[C_THETA_LOW] + cfg[C_THETA_SPAN]) * cfg[C_K0] * cfg[C_DEPTH_SUM] / cfg[C_FORCE_SCALE]
@@ -190,7 +191,7 @@ def write_obs(cfg, hist, mean_norm, K, v, obs):
     obs[length + 2] = min(1.0, max(-1.0, v_feat))
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_steps, stats, record, rec_step,
                rec_size, rec_slip, rec_depth, no_force):
     """``fast_run`` on row ``e``; returns ``(steps_done, records)``."""
@@ -201,7 +202,7 @@ def run_engine(fbuf, ibuf, e, n, jdepth, key, cfg, K, dU, n_steps, stats, record
                          rec_step, rec_size, rec_slip, rec_depth, stats)
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def env_decision(fbuf, ibuf, e, jdepth, key, cfg, a0, a1, hist, obs, terms, out, no_i, no_f):
     """One decision of env ``e`` without avalanche records; returns ``(reward, terminated)``."""
     n = jdepth.shape[0]
@@ -214,7 +215,7 @@ def env_decision(fbuf, ibuf, e, jdepth, key, cfg, a0, a1, hist, obs, terms, out,
                            terms, out)
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def env_reset(fbuf, ibuf, e, jdepth, key, cfg, phase, hist, obs, terms, out, no_i, no_f):
     """Fresh springs, burn-in to the stationary state, then fill the history.
 
@@ -241,7 +242,7 @@ def env_reset(fbuf, ibuf, e, jdepth, key, cfg, phase, hist, obs, terms, out, no_
         env_decision(fbuf, ibuf, e, jdepth, key, cfg, 0.0, 0.0, hist, obs, terms, out, no_i, no_f)
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def step_or_reset(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards, terms, out,
                   terminated, e, no_i, no_f):
     """Env ``e``: ``mode[e]`` 0 leaves it, 1 steps it, 2 resets it (reward 0)."""
@@ -257,7 +258,7 @@ def step_or_reset(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, ob
                                                  hist[e], obs[e], terms[e], out[e], no_i, no_f)
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **KERNEL)
 def batch_step(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards, terms, out, terminated):
     """All envs in one compiled call, spread over numba's threads."""
     for e in prange(fbuf.shape[0]):
@@ -265,7 +266,7 @@ def batch_step(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, 
                       terminated, e, ibuf[e, 0:0], fbuf[e, 0:0])
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def batch_step_serial(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist, obs, rewards, terms, out,
                       terminated):
     """All envs in one compiled call on the calling thread (no thread pool)."""
@@ -274,14 +275,14 @@ def batch_step_serial(fbuf, ibuf, jdepth, keys, cfg, actions, mode, phases, hist
                       terminated, e, ibuf[e, 0:0], fbuf[e, 0:0])
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def single_step(fbuf, ibuf, jdepth, key, cfg, a0, a1, hist, obs, terms, out):
     """Serial step of env 0 (the single environment)."""
     return env_decision(fbuf, ibuf, 0, jdepth, key, cfg, a0, a1, hist[0], obs[0], terms[0], out[0],
                         ibuf[0, 0:0], fbuf[0, 0:0])
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def single_reset(fbuf, ibuf, jdepth, key, cfg, phase, hist, obs, terms, out):
     env_reset(fbuf, ibuf, 0, jdepth, key, cfg, phase, hist[0], obs[0], terms[0], out[0], ibuf[0, 0:0], fbuf[0, 0:0])
 

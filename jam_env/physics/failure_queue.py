@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from .heap import heap_pop, heap_push, heapify
+from .jit import INLINE_KERNEL, KERNEL
 
 Q_CURSOR = 0  #: absolute index of the first bucket that may hold the minimum
 Q_SIZE = 1  #: number of queued springs
@@ -45,12 +46,12 @@ def use_buckets(theta_low: float, theta_span: float) -> bool:
     return theta_span >= BUCKET_MIN_SPREAD * (theta_low + theta_span)
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def _bucket_of(p, inv_w):
     return np.int64(math.floor(p * inv_w))
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def queue_build(P, buckets, head, link, hk, hi, inv_w, U, q):
     """Queue every spring ``n`` with key ``P[n]``; all keys must exceed ``U``."""
     n_springs = P.shape[0]
@@ -70,7 +71,7 @@ def queue_build(P, buckets, head, link, hk, hi, inv_w, U, q):
         heapify(hk, hi, n_springs)
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def queue_peek(P, buckets, head, link, hk, hi, inv_w, q):
     """``(n, prev)``: the spring with the smallest ``(P, n)`` and its list predecessor; n = -1 if empty."""
     if q[Q_SIZE] == 0:
@@ -97,7 +98,7 @@ def queue_peek(P, buckets, head, link, hk, hi, inv_w, q):
         cursor += 1
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def queue_pop(P, buckets, head, link, hk, hi, inv_w, q, n, prev):
     """Remove ``n`` (as returned by ``queue_peek`` with ``prev``)."""
     q[Q_SIZE] -= 1
@@ -110,7 +111,7 @@ def queue_pop(P, buckets, head, link, hk, hi, inv_w, q, n, prev):
         link[prev] = link[n]
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def queue_push(P, buckets, head, link, hk, hi, inv_w, q, n):
     """Queue spring ``n`` with key ``P[n]``."""
     if not buckets:

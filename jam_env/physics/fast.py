@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from .failure_queue import queue_build, queue_peek, queue_pop, queue_push
+from .jit import INLINE_KERNEL, KERNEL
 from .kernels_common import add_avalanche, add_force_steps, write_record
 from .rng import counter_uniform
 
@@ -50,7 +51,7 @@ I_LOAD_STEPS = 2  #: loading steps m since the anchor
 ISTATE_LEN = 3
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def fast_init(R, theta, P, rcount, fstate, istate, key, theta_lo, theta_span, F0):
     """All springs relaxed (``x = 0``) with thresholds from draw r = 0."""
     p_max = -np.inf
@@ -70,7 +71,7 @@ def fast_init(R, theta, P, rcount, fstate, istate, key, theta_lo, theta_span, F0
     istate[I_LOAD_STEPS] = 0
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def fast_force_exact(R, jdepth, U, k0, F0):
     """``F = F0 + sum_n k0*j_n*(U - R_n)`` from scratch."""
     total = 0.0
@@ -79,14 +80,14 @@ def fast_force_exact(R, jdepth, U, k0, F0):
     return F0 + k0 * total
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def _rebase(R, P, offset):
     for n in range(R.shape[0]):
         R[n] -= offset
         P[n] -= offset
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span):
     """Reset every spring at ``U = 0`` (the offset is dropped); returns the new ``P_max``."""
     p_max = -np.inf
@@ -101,7 +102,7 @@ def _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span):
     return p_max
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, p_max,
                  key, k0, K, theta_lo, theta_span, depth_sum, n, prev):
     """Relax a loaded state at compression ``U``; ``n`` (the queue's first spring, with its
@@ -155,7 +156,7 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
     return n_failed, slip, depth, p_max, False
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def _large_cascade(U, R, theta, P, rcount, jdepth, failed, n_failed, released, unreset_depth_sum, slip, spanning,
                    buckets, head, link, hk, hi, inv_w, q, p_max, key, k0, K, theta_lo, theta_span):
     """Finish a cascade that reached ``SWEEP_AFTER`` failures or spans the system (kept out of
@@ -205,7 +206,7 @@ def _large_cascade(U, R, theta, P, rcount, jdepth, failed, n_failed, released, u
     return n_failed, slip, p_max, False
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def _first_failure(u_anchor, load_steps, dU, target, limit):
     """Smallest ``m >= 1`` with ``u_anchor + (load_steps+m)*dU >= target``, or ``limit+1``."""
     if dU <= 0.0:
@@ -221,7 +222,7 @@ def _first_failure(u_anchor, load_steps, dU, target, limit):
     return m
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, fstate, istate,
              key, k0, K, dU, theta_lo, theta_span, depth_sum, F0, rebase_at,
              n_steps, force_every, force_origin, force_out, record,

@@ -8,13 +8,15 @@ from __future__ import annotations
 
 from numba import njit
 
+from .jit import INLINE_KERNEL, KERNEL
 
-@njit(cache=True, inline="always")
+
+@njit(**INLINE_KERNEL)
 def _before(key_a, idx_a, key_b, idx_b):
     return key_a < key_b or (key_a == key_b and idx_a < idx_b)
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def heap_push(keys, idx, size, key, index):
     """Insert ``(key, index)``; returns the new size."""
     pos = size
@@ -31,7 +33,7 @@ def heap_push(keys, idx, size, key, index):
     return size + 1
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def _sift_down(keys, idx, size, pos, key, index):
     while True:
         child = 2 * pos + 1
@@ -50,7 +52,7 @@ def _sift_down(keys, idx, size, pos, key, index):
     idx[pos] = index
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def heap_pop(keys, idx, size):
     """Remove the smallest entry (read it first from ``keys[0], idx[0]``); returns the new size."""
     size -= 1
@@ -59,14 +61,14 @@ def heap_pop(keys, idx, size):
     return size
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def heapify(keys, idx, size):
     """Arrange the first ``size`` entries into a heap in O(size)."""
     for pos in range((size >> 1) - 1, -1, -1):
         _sift_down(keys, idx, size, pos, keys[pos], idx[pos])
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def is_heap(keys, idx, size):
     """True if the first ``size`` entries satisfy the heap property."""
     for pos in range(1, size):

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .jit import INLINE_KERNEL
+
 STAT_AVALANCHES = 0  #: steps in which at least one spring reset
 STAT_RESETS = 1  #: springs reset (sum of avalanche sizes s)
 STAT_SLIP_SUM = 2  #: sum of slips D
@@ -41,7 +43,7 @@ def new_stats() -> np.ndarray:
     return stats
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def add_avalanche(stats, size, slip, K, n_springs):
     stats[STAT_AVALANCHES] += 1.0
     stats[STAT_RESETS] += size
@@ -59,7 +61,7 @@ def add_avalanche(stats, size, slip, K, n_springs):
         stats[STAT_LARGE] += 1.0
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def add_force_steps(stats, force_after_first, rise_per_step, n):
     """Account ``n`` steps whose forces are ``F1, F1+c, ..., F1+(n-1)c``."""
     if n <= 0:
@@ -72,7 +74,7 @@ def add_force_steps(stats, force_after_first, rise_per_step, n):
         stats[STAT_FORCE_MAX] = top
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def write_record(rec_step, rec_size, rec_slip, rec_depth, k, step, size, slip, depth):
     rec_step[k] = step
     rec_size[k] = size

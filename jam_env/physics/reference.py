@@ -19,11 +19,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .jit import KERNEL
 from .kernels_common import STAT_FORCE_MAX, STAT_FORCE_SUM, STAT_STEPS, add_avalanche, write_record
 from .rng import counter_uniform
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def reference_init(f, g, rcount, jdepth, key, f0, g0, g1):
     """All springs at their ambient force with thresholds from draw r = 0."""
     for n in range(f.shape[0]):
@@ -33,7 +34,7 @@ def reference_init(f, g, rcount, jdepth, key, f0, g0, g1):
         g[n] = g0 * j + (g1 - g0) * j * counter_uniform(key, n, 0)
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def reference_force(f):
     """``F = sum_ij f_ij`` from scratch."""
     total = 0.0
@@ -42,7 +43,7 @@ def reference_force(f):
     return total
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1, k0, K, dU, depth_sum):
     """One time step of the paper's algorithm.
 
@@ -92,7 +93,7 @@ def reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1, k0, K, dU,
     return size, slip, depth
 
 
-@njit(cache=True)
+@njit(**KERNEL)
 def reference_run(f, g, rcount, jdepth, reset_flag, istate, key, f0, g0, g1, k0, K, dU,
                   depth_sum, n_steps, force_every, force_origin, force_out, record,
                   rec_step, rec_size, rec_slip, rec_depth, stats):

@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .jit import INLINE_KERNEL
+
 MASK64 = (1 << 64) - 1
 GOLDEN_INT = 0x9E3779B97F4A7C15
 MIX1_INT = 0xBF58476D1CE4E5B9
@@ -37,7 +39,7 @@ _ONE = np.uint64(1)
 _INV53 = 1.0 / 9007199254740992.0  # 2**-53
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def mix64(z: np.uint64) -> np.uint64:
     """SplitMix64 finaliser (a bijection of uint64)."""
     z = (z ^ (z >> _S30)) * _MIX1
@@ -45,13 +47,13 @@ def mix64(z: np.uint64) -> np.uint64:
     return z ^ (z >> _S31)
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def seed_key(seed: np.uint64) -> np.uint64:
     """Whitened seed; computed once per simulator."""
     return mix64(seed ^ _SALT)
 
 
-@njit(cache=True, inline="always")
+@njit(**INLINE_KERNEL)
 def counter_uniform(key: np.uint64, n: np.int64, r: np.int64) -> float:
     """Uniform draw in (0, 1) for reset ``r`` of spring ``n`` under ``key = seed_key(seed)``."""
     stream = mix64(key + (np.uint64(n) + _ONE) * _GOLDEN)
@@ -59,7 +61,7 @@ def counter_uniform(key: np.uint64, n: np.int64, r: np.int64) -> float:
     return (float(z >> _S11) + 0.5) * _INV53
 
 
-@njit(cache=True)
+@njit(cache=True)  # allocates its result: keeps reference counting
 def counter_uniform_array(key: np.uint64, n: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Vectorised ``counter_uniform`` over equal-length int64 arrays ``n`` and ``r``."""
     out = np.empty(n.shape[0], dtype=np.float64)
