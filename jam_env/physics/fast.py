@@ -143,6 +143,16 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
             buckets, head, link, hk, hi, inv_w, q, p_max, key, k0, K, theta_lo, theta_span)
         return n_reset, slip, depth, p_max, spanning
     end = U + slip
+    p_max = _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, theta_span, p_max)
+    for b in range(n_failed):
+        queue_push(P, buckets, head, link, hk, hi, inv_w, q, failed[b])
+    return n_failed, slip, depth, p_max, False
+
+
+@njit(**INLINE_KERNEL)
+def _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, theta_span, p_max):
+    """Reset the springs ``failed[:n_failed]`` at compression ``end`` with fresh thresholds;
+    returns the new ``P_max``.  They were out of the failure queue during the step."""
     for b in range(n_failed):
         n = failed[b]
         R[n] = end
@@ -150,10 +160,9 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
         t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
         theta[n] = t
         P[n] = end + t
-        queue_push(P, buckets, head, link, hk, hi, inv_w, q, n)
         if P[n] > p_max:
             p_max = P[n]
-    return n_failed, slip, depth, p_max, False
+    return p_max
 
 
 @njit(**KERNEL)
@@ -193,15 +202,7 @@ def _large_cascade(U, R, theta, P, rcount, jdepth, failed, n_failed, released, u
         queue_build(P, buckets, head, link, hk, hi, inv_w, 0.0, q)
         return n_springs, slip, p_max, True
     end = U + slip
-    for b in range(n_failed):
-        n = failed[b]
-        R[n] = end
-        rcount[n] += 1
-        t = theta_lo + theta_span * counter_uniform(key, n, rcount[n])
-        theta[n] = t
-        P[n] = end + t
-        if P[n] > p_max:
-            p_max = P[n]
+    p_max = _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, theta_span, p_max)
     queue_build(P, buckets, head, link, hk, hi, inv_w, end, q)
     return n_failed, slip, p_max, False
 
