@@ -17,6 +17,7 @@ the reward terms.  The single environment is a batch of one, so ``make`` and
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -287,6 +288,12 @@ def single_reset(fbuf, ibuf, jdepth, key, cfg, phase, hist, obs, terms, out):
     env_reset(fbuf, ibuf, 0, jdepth, key, cfg, phase, hist[0], obs[0], terms[0], out[0], ibuf[0, 0:0], fbuf[0, 0:0])
 
 
+BATCH_STATE_FORMAT = "jam_env.DragBatch"
+BATCH_STATE_VERSION = 1
+#: Arrays of a saved batch: the packed engine rows and the task's per-env buffers.
+BATCH_ARRAYS = ("fbuf", "ibuf", "keys", "hist", "obs", "terms", "out", "rewards", "terminated")
+
+
 class DragBatch:
     """Packed state of ``num_envs`` sub-environments of one ``TaskConfig``."""
 
@@ -308,6 +315,55 @@ class DragBatch:
         self.out = np.zeros((num_envs, OUT_LEN))
         self.rewards = np.zeros(num_envs)
         self.terminated = np.zeros(num_envs, dtype=np.bool_)
+
+    # ----------------------------------------------------------- saved state
+    def get_state(self) -> dict[str, Any]:
+        """A versioned plain mapping: the task's keyword arguments and copies of the arrays."""
+        return {"format": BATCH_STATE_FORMAT, "version": BATCH_STATE_VERSION, "num_envs": self.num_envs,
+                "config": self.config.to_kwargs(),
+                "arrays": {name: getattr(self, name).copy() for name in BATCH_ARRAYS}}
+
+    @classmethod
+    def from_state(cls, state: Any, *, validate_physics: bool = True) -> DragBatch:
+        """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
+        from .physics.simulator import validate_fast_state
+        from .task import TaskConfig
+
+        if not isinstance(state, dict) or state.get("format") != BATCH_STATE_FORMAT:
+            raise ValueError(f"state['format'] must be {BATCH_STATE_FORMAT!r}")
+        if state.get("version") != BATCH_STATE_VERSION:
+            raise ValueError(f"state['version'] must be {BATCH_STATE_VERSION}; got {state.get('version')!r}")
+        num_envs = state.get("num_envs")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"state['num_envs'] must be a positive integer; got {num_envs!r}")
+        config = state.get("config")
+        if not isinstance(config, dict):
+            raise ValueError("state['config'] must be a dict of task keyword arguments")
+        try:
+            batch = cls(TaskConfig.from_kwargs(**config), num_envs)
+        except TypeError as err:
+            raise ValueError(f"state['config'] is not a valid task configuration: {err}") from None
+        arrays = state.get("arrays")
+        if not isinstance(arrays, dict) or set(arrays) != set(BATCH_ARRAYS):
+            raise ValueError(f"state['arrays'] must hold exactly {sorted(BATCH_ARRAYS)}")
+        for name in BATCH_ARRAYS:
+            target = getattr(batch, name)
+            value = arrays[name]
+            if not isinstance(value, np.ndarray) or value.shape != target.shape or value.dtype != target.dtype:
+                raise ValueError(f"state['arrays'][{name!r}] must be an array of shape {target.shape} and "
+                                 f"dtype {target.dtype}")
+            target[...] = value
+        if validate_physics:
+            p = batch.config.params
+            n = batch.n_springs
+            for e in range(num_envs):
+                f_row, i_row = batch.fbuf[e], batch.ibuf[e]  # views; layout as in _rows
+                try:
+                    validate_fast_state(p, batch.keys[e], batch.jdepth, f_row[4:4 + n], f_row[4 + n:4 + 2 * n],
+                                        f_row[4 + 2 * n:4 + 3 * n], i_row[3:3 + n], f_row[0:4], i_row[0:3])
+                except ValueError as err:
+                    raise ValueError(f"sub-environment {e}: {err}") from None
+        return batch
 
     def compression(self, e: int) -> np.ndarray:
         """Spring compressions of env ``e`` (cells), shape ``(H, d)``."""

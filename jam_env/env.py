@@ -15,6 +15,8 @@ from .physics.rng import seed_key
 from .task import REWARD_TERMS, TaskConfig
 
 RENDER_MODES = ("human", "rgb_array", "ansi")
+ENV_STATE_FORMAT = "jam_env.JamDragEnv"
+ENV_STATE_VERSION = 1
 
 
 def make_spaces(config: TaskConfig) -> tuple[spaces.Box, spaces.Box]:
@@ -167,7 +169,6 @@ class JamDragEnv(gym.Env):
         self.render_mode = render_mode
         self.action_space, self.observation_space = make_spaces(self.config)
         self._batch = batch.DragBatch(self.config, 1)
-        self._key = np.uint64(0)
         self._action_shape = self.action_space.shape
         self._has_reset = False
         self._renderer = None
@@ -180,9 +181,9 @@ class JamDragEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         b = self._batch
-        self._key = np.uint64(seed_key(np.uint64(int(self.np_random.integers(0, 2**63)))))
+        b.keys[0] = np.uint64(seed_key(np.uint64(int(self.np_random.integers(0, 2**63)))))
         phase = float(self.np_random.random())
-        batch.single_reset(b.fbuf, b.ibuf, b.jdepth, self._key, b.cfg, phase, b.hist, b.obs, b.terms, b.out)
+        batch.single_reset(b.fbuf, b.ibuf, b.jdepth, b.keys[0], b.cfg, phase, b.hist, b.obs, b.terms, b.out)
         self._has_reset = True
         if self._renderer is not None:
             self._renderer.reset(b, 0)
@@ -193,7 +194,7 @@ class JamDragEnv(gym.Env):
             raise RuntimeError("JamDragEnv.step() called before reset(); call reset() first")
         a = check_action(action, self._action_shape).tolist()
         b = self._batch
-        reward, terminated = batch.single_step(b.fbuf, b.ibuf, b.jdepth, self._key, b.cfg, a[0],
+        reward, terminated = batch.single_step(b.fbuf, b.ibuf, b.jdepth, b.keys[0], b.cfg, a[0],
                                                a[1] if len(a) > 1 else 0.0, b.hist, b.obs, b.terms, b.out)
         if self._renderer is not None:
             self._renderer.record(b, 0)
@@ -231,14 +232,63 @@ class JamDragEnv(gym.Env):
         """Spring compressions (cells), shape ``(H, d)``."""
         return self._batch.compression(0)
 
+    # ----------------------------------------------------------- saved state
+    def get_state(self) -> dict[str, Any]:
+        """A versioned plain mapping of the whole env (task, engine arrays, random stream)."""
+        return {"format": ENV_STATE_FORMAT, "version": ENV_STATE_VERSION, "render_mode": self.render_mode,
+                "has_reset": self._has_reset, "batch": self._batch.get_state(),
+                "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
+                "np_random_seed": self._np_random_seed}
+
+    def set_state(self, state: Any) -> None:
+        """Restore ``get_state()`` output; ``ValueError`` (and nothing changed) if it is corrupt."""
+        restored = JamDragEnv.from_state(state)
+        self.__dict__.update(restored.__dict__)
+
+    @classmethod
+    def from_state(cls, state: Any) -> JamDragEnv:
+        if not isinstance(state, dict) or state.get("format") != ENV_STATE_FORMAT:
+            raise ValueError(f"state['format'] must be {ENV_STATE_FORMAT!r}")
+        if state.get("version") != ENV_STATE_VERSION:
+            raise ValueError(f"state['version'] must be {ENV_STATE_VERSION}; got {state.get('version')!r}")
+        has_reset = state.get("has_reset")
+        if not isinstance(has_reset, bool):
+            raise ValueError("state['has_reset'] must be a bool")
+        b = batch.DragBatch.from_state(state.get("batch"), validate_physics=has_reset)
+        if b.num_envs != 1:
+            raise ValueError("state['batch'] must hold exactly one environment")
+        env = cls(render_mode=state.get("render_mode"), **b.config.to_kwargs())
+        env._batch = b
+        env._has_reset = has_reset
+        env._np_random = restore_generator(state.get("np_random"))
+        seed = state.get("np_random_seed")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+            raise ValueError("state['np_random_seed'] must be an int or None")
+        env._np_random_seed = seed
+        if env._renderer is not None and has_reset:
+            env._renderer.reset(b, 0)
+        return env
+
     def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
+        return {**self.get_state(), "spec": self.spec}  # the registration travels along, if any
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        if self.render_mode is not None:
-            from .render import Renderer
+        state = dict(state)
+        spec = state.pop("spec", None)
+        self.__dict__.update(JamDragEnv.from_state(state).__dict__)
+        self.spec = spec
 
-            self._renderer = Renderer(self.config)
+
+def restore_generator(state: Any) -> np.random.Generator | None:
+    """A numpy ``Generator`` from ``bit_generator.state`` (None stays None)."""
+    if state is None:
+        return None
+    if not isinstance(state, dict) or state.get("bit_generator") not in ("PCG64", "PCG64DXSM", "MT19937",
+                                                                            "Philox", "SFC64"):
+        raise ValueError("state['np_random'] must be a numpy bit-generator state")
+    rng = np.random.Generator(getattr(np.random, state["bit_generator"])())
+    try:
+        rng.bit_generator.state = state
+    except (TypeError, ValueError, KeyError) as err:
+        raise ValueError(f"state['np_random'] is not a valid generator state: {err}") from None
+    return rng

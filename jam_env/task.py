@@ -113,6 +113,15 @@ class TaskConfig:
                    reward_weights=tuple(weights[name] for name in REWARD_TERMS),
                    burn_in=burn_in, terminate_on_spanning=terminate_on_spanning)
 
+    def to_kwargs(self) -> dict[str, Any]:
+        """Plain keyword arguments that ``from_kwargs`` turns back into this config."""
+        return {"control": self.control, "params": self.params.as_dict(),
+                "decision_time": self.decision_time, "history_length": self.history_length,
+                "K_range": list(self.K_range), "v_range": list(self.v_range),
+                "max_compression_per_step": self.max_compression_per_step,
+                "reward_weights": dict(zip(REWARD_TERMS, self.reward_weights)),
+                "burn_in": self.burn_in, "terminate_on_spanning": self.terminate_on_spanning}
+
     # ---------------------------------------------------------------- derived
     @property
     def action_dim(self) -> int:

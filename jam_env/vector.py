@@ -11,7 +11,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from . import batch
-from .env import check_action, make_spaces
+from .env import check_action, make_spaces, restore_generator
 from .physics.kernels_common import STAT_NAMES
 from .physics.params import _check_int
 from .physics.rng import seed_key
@@ -20,6 +20,8 @@ from .task import REWARD_TERMS, TaskConfig
 MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
 #: Keyword arguments of the vector env that are not task settings (``TaskConfig``).
 VECTOR_ONLY_KWARGS = ("parallel",)
+VECTOR_STATE_FORMAT = "jam_env.JamDragVectorEnv"
+VECTOR_STATE_VERSION = 1
 
 
 class JamDragVectorEnv(gym.vector.VectorEnv):
@@ -127,6 +129,51 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
         return tuple(r.frame(self._batch, e) for e, r in enumerate(self._renderers))
+
+    # ----------------------------------------------------------- saved state
+    def get_state(self) -> dict[str, Any]:
+        """A versioned plain mapping of all sub-environments and their random streams."""
+        return {"format": VECTOR_STATE_FORMAT, "version": VECTOR_STATE_VERSION,
+                "max_episode_steps": self.max_episode_steps, "render_mode": self.render_mode,
+                "parallel": self._kernel is batch.batch_step, "has_reset": self._has_reset,
+                "elapsed": self._elapsed.copy(), "autoreset": self._autoreset.copy(),
+                "np_random": [rng.bit_generator.state for rng in self._rngs],
+                "batch": self._batch.get_state()}
+
+    @classmethod
+    def from_state(cls, state: Any) -> JamDragVectorEnv:
+        """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
+        if not isinstance(state, dict) or state.get("format") != VECTOR_STATE_FORMAT:
+            raise ValueError(f"state['format'] must be {VECTOR_STATE_FORMAT!r}")
+        if state.get("version") != VECTOR_STATE_VERSION:
+            raise ValueError(f"state['version'] must be {VECTOR_STATE_VERSION}; got {state.get('version')!r}")
+        has_reset = state.get("has_reset")
+        if not isinstance(has_reset, bool):
+            raise ValueError("state['has_reset'] must be a bool")
+        b = batch.DragBatch.from_state(state.get("batch"), validate_physics=has_reset)
+        venv = cls(b.num_envs, max_episode_steps=state.get("max_episode_steps"),
+                   render_mode=state.get("render_mode"), parallel=state.get("parallel"), **b.config.to_kwargs())
+        venv._batch = b
+        for name, dtype in (("elapsed", np.int64), ("autoreset", np.bool_)):
+            value = state.get(name)
+            if not isinstance(value, np.ndarray) or value.shape != (b.num_envs,) or value.dtype != dtype:
+                raise ValueError(f"state[{name!r}] must be a {np.dtype(dtype)} array of shape ({b.num_envs},)")
+            setattr(venv, f"_{name}", value.copy())
+        rngs = state.get("np_random")
+        if not isinstance(rngs, list) or len(rngs) != b.num_envs:
+            raise ValueError(f"state['np_random'] must be a list of {b.num_envs} generator states")
+        venv._rngs = [restore_generator(r) for r in rngs]
+        venv._has_reset = has_reset
+        if venv._renderers is not None and has_reset:
+            for e, renderer in enumerate(venv._renderers):
+                renderer.reset(b, e)
+        return venv
+
+    def __getstate__(self) -> dict[str, Any]:
+        return self.get_state()
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(JamDragVectorEnv.from_state(state).__dict__)
 
     # ------------------------------------------------------------ helpers
     def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:

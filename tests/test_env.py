@@ -254,3 +254,50 @@ def test_vector_env_serial_and_parallel_kernels_agree():
             trace.extend([obs, rewards[:, None]])
         runs.append(np.concatenate(trace, axis=1))
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_env_saved_state_roundtrip_and_corrupt_states_are_refused():
+    env = JamDragEnv(control="both", **SHORT)
+    env.reset(seed=8)
+    for _ in range(20):
+        env.step(env.action_space.sample())
+    good = env.get_state()
+    assert good["format"] == "jam_env.JamDragEnv" and isinstance(good["version"], int)
+    twin = JamDragEnv.from_state(copy.deepcopy(good))
+    a = np.array([0.3, -0.2], dtype=np.float32)
+    np.testing.assert_array_equal(twin.step(a)[0], env.step(a)[0])
+
+    n = env.config.params.n_springs
+    cases = {
+        "version": lambda st: st.update(version=st["version"] + 1),
+        "failure position moved": lambda st: st["batch"]["arrays"]["fbuf"][0].__setitem__(4 + 2 * n + 3, 1e6),
+        "wrong seed key": lambda st: st["batch"]["arrays"]["keys"].__setitem__(0, np.uint64(12345)),
+        "array shape": lambda st: st["batch"]["arrays"].__setitem__("obs", np.zeros((1, 3), np.float32)),
+        "task config": lambda st: st["batch"]["config"].update(history_length=0),
+        "random stream": lambda st: st.update(np_random={"bit_generator": "nonsense"}),
+    }
+    before = env.get_state()
+    for name, corrupt in cases.items():
+        bad = copy.deepcopy(good)
+        corrupt(bad)
+        with pytest.raises(ValueError):
+            env.set_state(bad)
+        now = env.get_state()  # a refused state leaves the env untouched
+        np.testing.assert_array_equal(now["batch"]["arrays"]["fbuf"], before["batch"]["arrays"]["fbuf"], err_msg=name)
+    obs, reward, *_ = env.step(a)
+    assert env.observation_space.contains(obs) and np.isfinite(reward)
+
+
+def test_vector_env_saved_state_names_the_corrupt_sub_environment():
+    venv = jam_env.JamDragVectorEnv(3, max_episode_steps=10, **SHORT)
+    venv.reset(seed=1)
+    venv.step(np.zeros((3, 1)))
+    state = venv.get_state()
+    twin = jam_env.JamDragVectorEnv.from_state(copy.deepcopy(state))
+    actions = np.random.default_rng(2).uniform(-1, 1, (15, 3, 1))
+    for a in actions:  # crosses the time limit: autoreset and random streams survive the round trip
+        np.testing.assert_array_equal(twin.step(a)[0], venv.step(a)[0])
+    n = venv.config.params.n_springs
+    state["batch"]["arrays"]["fbuf"][1, 4 + 2 * n] = -5.0  # P of a spring below U
+    with pytest.raises(ValueError, match="sub-environment 1"):
+        jam_env.JamDragVectorEnv.from_state(state)

@@ -192,35 +192,50 @@ class _FastEngine:
         return self.theta.copy()
 
     def check(self) -> None:
-        n = self.params.n_springs
-        for name in ("R", "theta", "P", "fstate"):
-            if not np.all(np.isfinite(getattr(self, name))):
-                raise ValueError(f"state: {name} must be finite")
-        if self.istate[fast.I_LOAD_STEPS] < 0 or self.fstate[fast.F_DU] < 0:
-            raise ValueError("state: loading counters must be non-negative")
-        p = self.params
-        lo, hi = p.theta_low, p.theta_low + p.theta_span
-        if np.any(self.theta < lo) or np.any(self.theta > hi):
-            raise ValueError(f"state: theta must lie in [{lo:g}, {hi:g}]")
-        U = self._u()
-        if np.min(self.P) <= U:
-            raise ValueError("state: every spring must be below its threshold between steps")
-        u = counter_uniform_array(self.key, np.arange(n, dtype=np.int64), self.rcount)
-        if np.any(np.abs(self.theta - (lo + p.theta_span * u)) > 4 * _EPS * hi):
-            raise ValueError("state: theta does not match the draws for this seed and the reset counts "
-                             "rcount (corrupt, or saved under another seed)")
-        # R and P are shifted together by every rebase: a few roundings at most.
-        tol = 64 * _EPS * max(abs(U), float(np.max(np.abs(self.R))), hi)
-        if np.any(self.R > U + tol):
-            raise ValueError("state: R must not exceed the current compression U (negative compression)")
-        if np.any(np.abs(self.P - (self.R + self.theta)) > tol):
-            raise ValueError("state: P must equal R + theta for every spring")
-        if self.fstate[fast.F_P_MAX] < np.max(self.P):
-            raise ValueError("state: fstate P_max must bound every P")
-        force, exact = self.force(), self.force_exact()
-        if not abs(force - exact) <= 1e-6 * max(abs(force), abs(exact)):
-            raise ValueError(f"state: the kept force {force!r} does not match the springs ({exact!r})")
-        self.istate[fast.I_QUEUE_READY] = 0  # rebuild the scratch queue from P on the next run
+        validate_fast_state(self.params, self.key, self.jdepth, self.R, self.theta, self.P, self.rcount,
+                            self.fstate, self.istate)
+
+
+def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, R: np.ndarray,
+                        theta: np.ndarray, P: np.ndarray, rcount: np.ndarray, fstate: np.ndarray,
+                        istate: np.ndarray) -> None:
+    """Raise ``ValueError`` unless the fast engine's state arrays are one consistent state.
+
+    Checks finiteness, thresholds against the counter draws for ``key`` and the reset counts,
+    ``P = R + theta``, no spring at or past its threshold, ``P_max`` and the kept force.  On
+    success the scratch queue is marked for a rebuild (``istate[I_QUEUE_READY] = 0``).
+    """
+    n = params.n_springs
+    for name, array in (("R", R), ("theta", theta), ("P", P), ("fstate", fstate)):
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"state: {name} must be finite")
+    if np.any(rcount < 0) or istate[fast.I_STEP] < 0:
+        raise ValueError("state: reset and step counters must be non-negative")
+    if istate[fast.I_LOAD_STEPS] < 0 or fstate[fast.F_DU] < 0:
+        raise ValueError("state: loading counters must be non-negative")
+    lo, hi = params.theta_low, params.theta_low + params.theta_span
+    if np.any(theta < lo) or np.any(theta > hi):
+        raise ValueError(f"state: theta must lie in [{lo:g}, {hi:g}]")
+    U = float(fstate[fast.F_U_ANCHOR] + istate[fast.I_LOAD_STEPS] * fstate[fast.F_DU])
+    if np.min(P) <= U:
+        raise ValueError("state: every spring must be below its threshold between steps")
+    u = counter_uniform_array(key, np.arange(n, dtype=np.int64), rcount)
+    if np.any(np.abs(theta - (lo + params.theta_span * u)) > 4 * _EPS * hi):
+        raise ValueError("state: theta does not match the draws for this seed and the reset counts "
+                         "rcount (corrupt, or saved under another seed)")
+    # R and P are shifted together by every rebase: a few roundings at most.
+    tol = 64 * _EPS * max(abs(U), float(np.max(np.abs(R))), hi)
+    if np.any(R > U + tol):
+        raise ValueError("state: R must not exceed the current compression U (negative compression)")
+    if np.any(np.abs(P - (R + theta)) > tol):
+        raise ValueError("state: P must equal R + theta for every spring")
+    if fstate[fast.F_P_MAX] < np.max(P):
+        raise ValueError("state: fstate P_max must bound every P")
+    force = float(fstate[fast.F_FORCE_ANCHOR] + istate[fast.I_LOAD_STEPS] * (params.k_t * fstate[fast.F_DU]))
+    exact = float(fast.fast_force_exact(R, jdepth, U, params.k0, params.ambient_force))
+    if not abs(force - exact) <= 1e-6 * max(abs(force), abs(exact)):
+        raise ValueError(f"state: the kept force {force!r} does not match the springs ({exact!r})")
+    istate[fast.I_QUEUE_READY] = 0  # rebuild the scratch queue from P on the next run
 
 
 _ENGINE_CLASSES = {"fast": _FastEngine, "reference": _ReferenceEngine}
