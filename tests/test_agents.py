@@ -119,3 +119,15 @@ def test_threshold_rule_switches_on_force():
                          control="velocity")
     decision_time = jam_env.TaskConfig.from_kwargs().decision_time  # v = 1 at the neutral action
     assert stats.returns.shape == (2,) and np.all(stats.progress == pytest.approx(20 * decision_time))
+
+
+def test_tensorboard_logging_writes_training_scalars(tmp_path):
+    event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
+    train(out=tmp_path, timesteps=2 * ROLLOUT, control="stiffness", tensorboard=True, progress=False)
+    runs = sorted((tmp_path / "tb").iterdir())
+    assert runs, "no TensorBoard run directory"
+    acc = event_accumulator.EventAccumulator(str(runs[0]))
+    acc.Reload()
+    tags = acc.Tags()["scalars"]
+    # Two short rollouts finish no 1000-decision episode, so only training and timing scalars exist.
+    assert any(t.startswith("train/") for t in tags) and "time/fps" in tags
