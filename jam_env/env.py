@@ -75,10 +75,11 @@ class JamDragEnv(gym.Env):
     load, fail and shed their load onto the others (eqs. 1-3); the drag force
     ``F(t)`` is a sawtooth of slow linear rises and system-spanning avalanches.
     The agent sets the stop stiffness ``K``, the pulling velocity ``v``, or both,
-    once per decision of ``decision_time`` time units (default 2: a sawtooth cycle
-    spans about 200 decisions at ``K = 1``, 20 at the neutral ``K = 10`` and 2 at ``K = 100``).  The physics is exact
-    (event-driven engine, see ``jam_env.physics.fast``); each decision is
-    resolved into sub-steps with compression ``dU <= max_compression_per_step``.
+    once per decision of ``decision_time`` time units (default 2: a sawtooth
+    cycle spans about 200 decisions at ``K = 1``, 20 at the neutral ``K = 10``
+    and 2 at ``K = 100``).  The physics is exact (event-driven engine, see
+    ``jam_env.physics.fast``); each decision is resolved into sub-steps with
+    compression ``dU <= max_compression_per_step``.
     A change of ``K`` or ``v`` applies from the next sub-step and keeps the
     current force.
 
@@ -123,6 +124,11 @@ class JamDragEnv(gym.Env):
     A penalty on ``s`` alone rewards little control: a spanning avalanche resets
     all ``N`` springs whatever ``K`` is.  What the controller changes is the slip
     ``D = (force released)/K`` and how long it works against a high force.
+
+    ``info`` holds ``reward_terms``, the raw drag force ``force`` and its time
+    average ``mean_force`` (force units), ``K``, ``v``, ``substeps``, and the
+    decision's engine statistics ``avalanche_<stat>`` (counts, sizes, slips; see
+    ``jam_env.physics.kernels_common.STAT_NAMES``).
 
     ## Starting State
 

@@ -173,7 +173,9 @@ class DragParams:
         """Sawtooth period of eq. 4: the time to load through the threshold span.
 
         ``T = (g1-g0)/k0 / (dU/dt)``, i.e. ``k_t (g1-g0)/(k0 K v)`` under eq. 3 and
-        ``(k_t+K)(g1-g0)/(k0 K v)`` under eqs. 1-2.  ``inf`` when ``v == 0``.
+        ``(k_t+K)(g1-g0)/(k0 K v)`` under eqs. 1-2.  ``inf`` when ``v == 0``.  In time
+        units: divide by ``dt`` for steps.  The measured period is about 0.39 of it
+        (the cascade spans before the springs reach ``g1``; ``docs/reproduce.md``).
         """
         rate = self.compression_per_step(K=K, v=v, dt=1.0)
         return math.inf if rate == 0 else self.theta_span / rate
