@@ -294,6 +294,23 @@ BATCH_STATE_VERSION = 1
 BATCH_ARRAYS = ("fbuf", "ibuf", "keys", "hist", "obs", "terms", "out", "rewards", "terminated")
 
 
+def check_state_header(state: Any, fmt: str, version: int) -> None:
+    """``ValueError`` unless ``state`` is a mapping of this ``format`` and ``version``."""
+    if not isinstance(state, dict) or state.get("format") != fmt:
+        raise ValueError(f"state['format'] must be {fmt!r}")
+    if state.get("version") != version:
+        raise ValueError(f"state['version'] must be {version}; got {state.get('version')!r}")
+
+
+def read_env_state(state: Any, fmt: str, version: int) -> tuple[DragBatch, bool]:
+    """The batch and ``has_reset`` of a saved env (``JamDragEnv`` or ``JamDragVectorEnv``)."""
+    check_state_header(state, fmt, version)
+    has_reset = state.get("has_reset")
+    if not isinstance(has_reset, bool):
+        raise ValueError("state['has_reset'] must be a bool")
+    return DragBatch.from_state(state.get("batch"), validate_physics=has_reset), has_reset
+
+
 class DragBatch:
     """Packed state of ``num_envs`` sub-environments of one ``TaskConfig``."""
 
@@ -329,10 +346,7 @@ class DragBatch:
         from .physics.simulator import validate_fast_state
         from .task import TaskConfig
 
-        if not isinstance(state, dict) or state.get("format") != BATCH_STATE_FORMAT:
-            raise ValueError(f"state['format'] must be {BATCH_STATE_FORMAT!r}")
-        if state.get("version") != BATCH_STATE_VERSION:
-            raise ValueError(f"state['version'] must be {BATCH_STATE_VERSION}; got {state.get('version')!r}")
+        check_state_header(state, BATCH_STATE_FORMAT, BATCH_STATE_VERSION)
         num_envs = state.get("num_envs")
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"state['num_envs'] must be a positive integer; got {num_envs!r}")

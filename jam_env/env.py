@@ -253,14 +253,8 @@ class JamDragEnv(gym.Env):
 
     @classmethod
     def from_state(cls, state: Any) -> JamDragEnv:
-        if not isinstance(state, dict) or state.get("format") != ENV_STATE_FORMAT:
-            raise ValueError(f"state['format'] must be {ENV_STATE_FORMAT!r}")
-        if state.get("version") != ENV_STATE_VERSION:
-            raise ValueError(f"state['version'] must be {ENV_STATE_VERSION}; got {state.get('version')!r}")
-        has_reset = state.get("has_reset")
-        if not isinstance(has_reset, bool):
-            raise ValueError("state['has_reset'] must be a bool")
-        b = batch.DragBatch.from_state(state.get("batch"), validate_physics=has_reset)
+        """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
+        b, has_reset = batch.read_env_state(state, ENV_STATE_FORMAT, ENV_STATE_VERSION)
         if b.num_envs != 1:
             raise ValueError("state['batch'] must hold exactly one environment")
         env = cls(render_mode=state.get("render_mode"), **b.config.to_kwargs())

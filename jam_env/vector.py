@@ -143,14 +143,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
     @classmethod
     def from_state(cls, state: Any) -> JamDragVectorEnv:
         """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
-        if not isinstance(state, dict) or state.get("format") != VECTOR_STATE_FORMAT:
-            raise ValueError(f"state['format'] must be {VECTOR_STATE_FORMAT!r}")
-        if state.get("version") != VECTOR_STATE_VERSION:
-            raise ValueError(f"state['version'] must be {VECTOR_STATE_VERSION}; got {state.get('version')!r}")
-        has_reset = state.get("has_reset")
-        if not isinstance(has_reset, bool):
-            raise ValueError("state['has_reset'] must be a bool")
-        b = batch.DragBatch.from_state(state.get("batch"), validate_physics=has_reset)
+        b, has_reset = batch.read_env_state(state, VECTOR_STATE_FORMAT, VECTOR_STATE_VERSION)
         venv = cls(b.num_envs, max_episode_steps=state.get("max_episode_steps"),
                    render_mode=state.get("render_mode"), parallel=state.get("parallel"), **b.config.to_kwargs())
         venv._batch = b

@@ -127,12 +127,8 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
         if P[n] > reach:
             break
         queue_pop(P, buckets, head, link, hk, hi, inv_w, q, n, prev)
-        j = jdepth[n]
-        released += j * (U - R[n])
-        unreset_depth_sum -= j
-        slip = k0 * released / (K + k0 * unreset_depth_sum)
-        failed[n_failed] = n
-        n_failed += 1
+        released, unreset_depth_sum, slip, n_failed = _fail(
+            n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, k0, K)
         if n_failed == SWEEP_AFTER and n_springs > 4 * SWEEP_AFTER:
             swept = True
             break
@@ -147,6 +143,17 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
     for b in range(n_failed):
         queue_push(P, buckets, head, link, hk, hi, inv_w, q, failed[b])
     return n_failed, slip, depth, p_max, False
+
+
+@njit(**INLINE_KERNEL)
+def _fail(n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, k0, K):
+    """Add spring ``n`` (compression ``U - R[n]``) to the cascade; the new slip is
+    ``D = k0*sum_B j x / (K + k0*sum_unreset j)``.  Returns the updated sums, slip and count."""
+    j = jdepth[n]
+    released += j * (U - R[n])
+    unreset_depth_sum -= j
+    failed[n_failed] = n
+    return released, unreset_depth_sum, k0 * released / (K + k0 * unreset_depth_sum), n_failed + 1
 
 
 @njit(**INLINE_KERNEL)
@@ -181,12 +188,8 @@ def _large_cascade(U, R, theta, P, rcount, jdepth, failed, n_failed, released, u
             for m in range(n_springs):
                 if P[m] <= U + slip:
                     P[m] = np.inf
-                    j = jdepth[m]
-                    released += j * (U - R[m])
-                    unreset_depth_sum -= j
-                    slip = k0 * released / (K + k0 * unreset_depth_sum)
-                    failed[n_failed] = m
-                    n_failed += 1
+                    released, unreset_depth_sum, slip, n_failed = _fail(
+                        m, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, k0, K)
                     caught += 1
             if n_failed == n_springs or U + slip >= p_max:
                 spanning = True
