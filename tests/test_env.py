@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import os
 import pickle
 import warnings
 
@@ -301,3 +302,37 @@ def test_vector_env_saved_state_names_the_corrupt_sub_environment():
     state["batch"]["arrays"]["fbuf"][1, 4 + 2 * n] = -5.0  # P of a spring below U
     with pytest.raises(ValueError, match="sub-environment 1"):
         jam_env.JamDragVectorEnv.from_state(state)
+
+
+def test_env_trajectories_are_identical_across_fresh_processes():
+    import hashlib
+    import subprocess
+    import sys
+
+    script = (
+        "import hashlib, numpy as np, gymnasium as gym, jam_env\n"
+        "env = gym.make('JamDrag-v0', control='both', history_length=8, params={'H': 40})\n"
+        "venv = jam_env.JamDragVectorEnv(3, max_episode_steps=20, history_length=8, params={'H': 40})\n"
+        "h = hashlib.sha256(env.reset(seed=11)[0].tobytes() + venv.reset(seed=11)[0].tobytes())\n"
+        "rng = np.random.default_rng(0)\n"
+        "for _ in range(50):\n"
+        "    o, r, *_ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))\n"
+        "    vo, vr, *_ = venv.step(rng.uniform(-1, 1, (3, 1)))\n"
+        "    h.update(o.tobytes() + np.float64(r).tobytes() + vo.tobytes() + vr.tobytes())\n"
+        "print(h.hexdigest())\n")
+    digests = set()
+    for hash_seed in ("1", "2"):
+        out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                             env={**os.environ, "PYTHONHASHSEED": hash_seed})
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1 and len(next(iter(digests))) == 64
+    local = hashlib.sha256()  # and the same digest in this process
+    env = gym.make("JamDrag-v0", control="both", history_length=8, params={"H": 40})
+    venv = jam_env.JamDragVectorEnv(3, max_episode_steps=20, history_length=8, params={"H": 40})
+    local.update(env.reset(seed=11)[0].tobytes() + venv.reset(seed=11)[0].tobytes())
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        o, r, *_ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        vo, vr, *_ = venv.step(rng.uniform(-1, 1, (3, 1)))
+        local.update(o.tobytes() + np.float64(r).tobytes() + vo.tobytes() + vr.tobytes())
+    assert local.hexdigest() in digests
