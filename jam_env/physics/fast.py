@@ -12,9 +12,8 @@ has compression ``x_n = U - R_n`` and force ``f0*j + k0*j*x_n``; it fails once
   reaches the same fixed point as the paper's parallel sweeps:
   ``D = sum_B k_n x_n / (K + k_t - k_B)`` (``k_t - k_B`` kept as an exact
   integer depth sum, so ``K << k_t`` loses no precision);
-* finishes a large cascade with Gauss-Seidel sweeps over all springs (the same
-  fixed point, as the slip only grows) and a system-spanning avalanche in bulk,
-  O(N) with a queue rebuild;
+* handles a system-spanning avalanche in bulk, O(N) with a queue rebuild, as
+  soon as the slip reaches the largest failure position;
 * subtracts a common offset from ``U`` and every ``R_n`` (free after a spanning
   avalanche, O(N) otherwise) so that float64 resolution does not decay.
 
@@ -34,9 +33,6 @@ from .failure_queue import queue_build, queue_peek, queue_pop, queue_push
 from .jit import INLINE_KERNEL, KERNEL
 from .kernels_common import add_avalanche, add_force_steps, write_record
 from .rng import counter_uniform
-
-#: Cascades that reach this many failures finish with O(N) sweeps instead of queue pops.
-SWEEP_AFTER = 32
 
 # Slots of the float state vector.
 F_U_ANCHOR = 0  #: U at the last event (cells)
@@ -111,33 +107,22 @@ def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk
     Returns ``(n_reset, slip, depth, p_max, spanning)``.  After a spanning
     avalanche the offset is reset: all ``R_n = 0`` and the caller must take ``U = 0``.
     """
-    n_springs = R.shape[0]
     depth = jdepth[n]
     released = 0.0  # sum_B j_n x_n (times k0 gives the released force)
     unreset_depth_sum = depth_sum
     slip = 0.0
     n_failed = 0
-    spanning = False
-    swept = False
-    while True:  # failures in threshold order, while the cascade is small
-        reach = U + slip
-        if reach >= p_max or n == -1:  # every remaining spring fails: finish in bulk
-            spanning = True
-            break
-        if P[n] > reach:
+    while True:  # failures in threshold order; the slip only grows
+        if U + slip >= p_max or n == -1:  # every remaining spring fails: finish in bulk
+            slip, p_max = _spanning_avalanche(U, R, theta, P, rcount, jdepth, buckets, head, link, hk, hi,
+                                              inv_w, q, key, k0, K, theta_lo, theta_span)
+            return R.shape[0], slip, depth, p_max, True
+        if P[n] > U + slip:
             break
         queue_pop(P, buckets, head, link, hk, hi, inv_w, q, n, prev)
         released, unreset_depth_sum, slip, n_failed = _fail(
             n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, k0, K)
-        if n_failed == SWEEP_AFTER and n_springs > 4 * SWEEP_AFTER:
-            swept = True
-            break
         n, prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
-    if swept or spanning:
-        n_reset, slip, p_max, spanning = _large_cascade(
-            U, R, theta, P, rcount, jdepth, failed, n_failed, released, unreset_depth_sum, slip, spanning,
-            buckets, head, link, hk, hi, inv_w, q, p_max, key, k0, K, theta_lo, theta_span)
-        return n_reset, slip, depth, p_max, spanning
     end = U + slip
     p_max = _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, theta_span, p_max)
     for b in range(n_failed):
@@ -173,41 +158,16 @@ def _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, the
 
 
 @njit(**KERNEL)
-def _large_cascade(U, R, theta, P, rcount, jdepth, failed, n_failed, released, unreset_depth_sum, slip, spanning,
-                   buckets, head, link, hk, hi, inv_w, q, p_max, key, k0, K, theta_lo, theta_span):
-    """Finish a cascade that reached ``SWEEP_AFTER`` failures or spans the system (kept out of
-    the hot path).  Returns ``(n_reset, slip, p_max, spanning)``; the queue is rebuilt."""
-    n_springs = R.shape[0]
-    if not spanning:
-        # Gauss-Seidel sweeps over all springs reach the same fixed point (the slip only
-        # grows) in O(N) per sweep; failed springs are marked with P = inf.
-        for b in range(n_failed):
-            P[failed[b]] = np.inf
-        while True:
-            caught = 0
-            for m in range(n_springs):
-                if P[m] <= U + slip:
-                    P[m] = np.inf
-                    released, unreset_depth_sum, slip, n_failed = _fail(
-                        m, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, k0, K)
-                    caught += 1
-            if n_failed == n_springs or U + slip >= p_max:
-                spanning = True
-                break
-            if caught == 0:
-                break
-    if spanning:
-        released = 0.0
-        for m in range(n_springs):
-            released += jdepth[m] * (U - R[m])
-        slip = k0 * released / K
-        p_max = _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span)
-        queue_build(P, buckets, head, link, hk, hi, inv_w, 0.0, q)
-        return n_springs, slip, p_max, True
-    end = U + slip
-    p_max = _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, theta_span, p_max)
-    queue_build(P, buckets, head, link, hk, hi, inv_w, end, q)
-    return n_failed, slip, p_max, False
+def _spanning_avalanche(U, R, theta, P, rcount, jdepth, buckets, head, link, hk, hi, inv_w, q, key, k0, K,
+                        theta_lo, theta_span):
+    """Every spring fails: ``D = sum_n k_n x_n / K`` in one O(N) pass, then all reset at ``U = 0``
+    (the offset is dropped) and the queue is rebuilt.  Returns ``(slip, p_max)``."""
+    released = 0.0
+    for m in range(R.shape[0]):
+        released += jdepth[m] * (U - R[m])
+    p_max = _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span)
+    queue_build(P, buckets, head, link, hk, hi, inv_w, 0.0, q)
+    return k0 * released / K, p_max
 
 
 @njit(**INLINE_KERNEL)
