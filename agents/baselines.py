@@ -199,6 +199,14 @@ def action_grid(action_dim: int, points: int = 9) -> list[tuple[float, ...]]:
     return [tuple(float(x) for x in p) for p in itertools.product(axis, repeat=action_dim)]
 
 
+def mean_return(controller: Controller, label: str, *, verbose: bool = False, **run_kwargs: Any) -> float:
+    """Mean episode return of ``controller`` over ``run_episodes(**run_kwargs)``."""
+    value = float(run_episodes(controller, **run_kwargs).returns.mean())
+    if verbose:
+        print(f"  {label}: return {value:.2f}", flush=True)
+    return value
+
+
 def sweep_constant(*, n_episodes: int = 8, points: int = 9, seed: int = TRAIN_SEED, num_envs: int = 16,
                    max_episode_steps: int = jam_env.MAX_EPISODE_STEPS, verbose: bool = False,
                    **env_kwargs: Any) -> dict[str, Any]:
@@ -207,11 +215,8 @@ def sweep_constant(*, n_episodes: int = 8, points: int = 9, seed: int = TRAIN_SE
     grid = action_grid(dim, points)
 
     def score(action):
-        stats = run_episodes(ConstantController(action), n_episodes=n_episodes, seed=seed, num_envs=num_envs,
-                             max_episode_steps=max_episode_steps, **env_kwargs)
-        if verbose:
-            print(f"  constant {action}: return {stats.returns.mean():.2f}", flush=True)
-        return stats.returns.mean()
+        return mean_return(ConstantController(action), f"constant {action}", n_episodes=n_episodes, seed=seed,
+                           num_envs=num_envs, max_episode_steps=max_episode_steps, verbose=verbose, **env_kwargs)
 
     best, best_score, scores = grid_search(score, grid)
     return {"action": list(best), "return": best_score, "grid": [list(g) for g in grid], "scores": scores}
@@ -238,11 +243,8 @@ def tune_threshold_rule(*, n_episodes: int = 8, thresholds: Sequence[float] | No
         return ThresholdController(c[0], low=[c[1]] * dim, high=[1.0] * dim, force_index=index)
 
     def score(c):
-        stats = run_episodes(make(c), n_episodes=n_episodes, seed=seed, num_envs=num_envs,
-                             max_episode_steps=max_episode_steps, **env_kwargs)
-        if verbose:
-            print(f"  rule threshold={c[0]} low={c[1]}: return {stats.returns.mean():.2f}", flush=True)
-        return stats.returns.mean()
+        return mean_return(make(c), f"rule threshold={c[0]} low={c[1]}", n_episodes=n_episodes, seed=seed,
+                           num_envs=num_envs, max_episode_steps=max_episode_steps, verbose=verbose, **env_kwargs)
 
     best, best_score, scores = grid_search(score, candidates)
     return {"threshold": best[0], "low": [best[1]] * dim, "high": [1.0] * dim, "force_index": index,
