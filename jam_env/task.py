@@ -13,7 +13,6 @@ per sub-step ``dU = K*v*dt/(k_t+K)`` stays at most ``max_compression_per_step``
 from __future__ import annotations
 
 import dataclasses
-import math
 import numbers
 from typing import Any
 
@@ -144,17 +143,6 @@ class TaskConfig:
         p = self.params
         return p.k_t * (p.theta_low + p.theta_span) / self.force_scale
 
-    def controls_for(self, action: np.ndarray) -> tuple[float, float]:
-        """``(K, v)`` for an action in [-1, 1]^dim (clipped): K log-linear, v linear."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
-        K, v = self.params.K, self.params.v
-        if self.control in ("stiffness", "both"):
-            K = self.K_range[0] * (self.K_range[1] / self.K_range[0]) ** ((a[0] + 1.0) / 2.0)
-        if self.control in ("velocity", "both"):
-            a_v = a[-1]
-            v = self.v_range[0] + (self.v_range[1] - self.v_range[0]) * (a_v + 1.0) / 2.0
-        return float(K), float(v)
-
     def config_vector(self) -> np.ndarray:
         """The float64 constants the kernels read (indices ``C_*``)."""
         p = self.params
@@ -196,10 +184,3 @@ def _check_range(name: str, value: Any, low: float, high: float, *, open_low: bo
         raise ValueError(f"{name} must satisfy low <= high; got {value!r}")
     return (lo, hi)
 
-
-def substeps(config: TaskConfig, K: float, v: float) -> int:
-    """Sub-steps per decision so that ``dU <= max_compression_per_step`` (Python mirror of the kernel)."""
-    p = config.params
-    denominator = p.k_t + K if p.exact else p.k_t
-    total = K * v * config.decision_time / denominator
-    return max(1, min(config.max_substeps, math.ceil(total / config.max_compression_per_step)))

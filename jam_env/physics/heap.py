@@ -67,12 +67,3 @@ def heapify(keys, idx, size):
     for pos in range((size >> 1) - 1, -1, -1):
         _sift_down(keys, idx, size, pos, keys[pos], idx[pos])
 
-
-@njit(**KERNEL)
-def is_heap(keys, idx, size):
-    """True if the first ``size`` entries satisfy the heap property."""
-    for pos in range(1, size):
-        parent = (pos - 1) >> 1
-        if _before(keys[pos], idx[pos], keys[parent], idx[parent]):
-            return False
-    return True
