@@ -40,9 +40,15 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
     the unambiguous spellings of a one-dimensional control are accepted: a scalar for
     shape ``(1,)`` and a 1-d array of ``n`` actions for shape ``(n, 1)``.
     """
-    if (type(action) is np.ndarray and action.shape == shape and action.dtype in _FAST_DTYPES
-            and len(shape) == 1 and all(map(math.isfinite, action.tolist()))):
-        return action  # the common case, without numpy calls on a tiny array
+    if type(action) is np.ndarray and action.shape == shape and action.dtype in _FAST_DTYPES:
+        # The common cases, with as few numpy calls as possible.
+        if len(shape) == 1:
+            if all(map(math.isfinite, action.tolist())):
+                return action
+        else:
+            array = np.ascontiguousarray(action, dtype=np.float64)
+            if np.isfinite(array).all():
+                return array if array.flags.writeable else array.copy()
     array = np.asarray(action)
     if array.dtype.kind not in "fiu" or array.dtype == np.bool_:
         raise ValueError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
@@ -52,10 +58,11 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
             array = array.reshape(shape)
         else:
             raise ValueError(f"{name} must have shape {shape}; got {array.shape}")
-    array = array.astype(np.float64, copy=False)
+    array = np.ascontiguousarray(array, dtype=np.float64)
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be finite (NaN and inf are refused); got {array!r}")
-    return array
+    # One compiled kernel for every input: numba specialises on layout and on read-only arrays.
+    return array if array.flags.writeable else array.copy()
 
 
 _FAST_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))

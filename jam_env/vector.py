@@ -99,6 +99,15 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._has_reset = False
         self._zero_actions = np.zeros((self.num_envs, self.config.action_dim))
+        self._action_shape = (self.num_envs, self.config.action_dim)
+        # Constant inputs of the common step.  The kernel only reads them; they stay writeable
+        # because numba compiles a separate kernel for read-only arrays.
+        self._step_modes = np.full(self.num_envs, MODE_STEP, dtype=np.int8)
+        self._zero_phases = np.zeros(self.num_envs)
+        self._all_envs = np.ones(self.num_envs, dtype=np.bool_)
+        self._no_envs = np.zeros(self.num_envs, dtype=np.bool_)
+        for constant in (self._all_envs, self._no_envs):
+            constant.flags.writeable = False
         self._renderers = None
         if render_mode is not None:
             from .render import Renderer
@@ -124,38 +133,47 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        self._run(self._zero_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8))
+        self._run(self._zero_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8), mask)
         self._elapsed[mask] = 0
-        self._autoreset[mask] = False
+        self._autoreset = self._autoreset & ~mask
         self._has_reset = True
         return self._batch.obs.copy(), self._report(np.zeros(self.num_envs, dtype=np.bool_), mask)
 
     def step(self, actions):
         if not self._has_reset:
             raise RuntimeError("JamDragVectorEnv.step() called before reset(); call reset() first")
-        a = check_action(actions, (self.num_envs, self.config.action_dim), name="actions")
+        a = check_action(actions, self._action_shape, name="actions")
         mode = self.autoreset_mode
         if mode == AutoresetMode.NEXT_STEP:
-            resetting = self._autoreset.copy()
+            resetting = self._autoreset
         else:
             if mode == AutoresetMode.DISABLED and self._autoreset.any():
                 raise RuntimeError(f"sub-environments {np.flatnonzero(self._autoreset).tolist()} have finished "
                                    "and autoreset_mode is DISABLED: reset them with "
                                    "reset(options={'reset_mask': mask}) before stepping")
-            resetting = np.zeros(self.num_envs, dtype=np.bool_)
-        stepped = ~resetting
-        self._run(a, np.where(resetting, MODE_RESET, MODE_STEP).astype(np.int8), record=stepped)
+            resetting = self._no_envs
+        # The common step resets nothing: it reuses constant mode arrays and skips the masking.
+        any_reset = bool(resetting.any())
+        if any_reset:
+            stepped = ~resetting
+            self._run(a, np.where(resetting, MODE_RESET, MODE_STEP).astype(np.int8), resetting, stepped)
+        else:
+            stepped = self._all_envs
+            self._run(a, self._step_modes, None, stepped)
         b = self._batch
         self._elapsed += 1
-        self._elapsed[resetting] = 0
+        if any_reset:
+            self._elapsed[resetting] = 0
         terminated = b.terminated.copy()
         rewards = b.rewards.copy()
-        if self.max_episode_steps is not None:
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.num_envs, dtype=np.bool_)
+        elif any_reset:
             truncated = (self._elapsed >= self.max_episode_steps) & stepped
         else:
-            truncated = np.zeros(self.num_envs, dtype=np.bool_)
+            truncated = self._elapsed >= self.max_episode_steps
         done = terminated | truncated
-        infos = self._report(stepped, resetting)
+        infos = self._report(stepped, resetting) if any_reset else self._infos(stepped)
         if mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
             for e in np.flatnonzero(done):
@@ -165,12 +183,12 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 if not key.startswith("_"):
                     final_info[key] = np.where(done, value, np.zeros_like(value))
                     final_info[f"_{key}"] = done.copy()
-            self._run(self._zero_actions, np.where(done, MODE_RESET, MODE_SKIP).astype(np.int8))
+            self._run(self._zero_actions, np.where(done, MODE_RESET, MODE_SKIP).astype(np.int8), done)
             self._elapsed[done] = 0
             infos = self._report(~done, done)
             infos.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info,
                          _final_info=done.copy())
-            self._autoreset[:] = False
+            self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         else:
             self._autoreset = done
         return b.obs.copy(), rewards, terminated, truncated, infos
@@ -273,55 +291,57 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             infos[key][~mask] = 0
         return infos
 
-    def _run(self, actions: np.ndarray, mode: np.ndarray, record: np.ndarray | None = None) -> None:
+    def _run(self, actions: np.ndarray, mode: np.ndarray, resetting: np.ndarray | None = None,
+             record: np.ndarray | None = None) -> None:
+        """Run the batch kernel; ``resetting`` marks the sub-envs whose ``mode`` is ``MODE_RESET``
+        (None: none), ``record`` those a renderer records after the step."""
         b = self._batch
-        phases = np.zeros(self.num_envs)
-        resetting = mode == MODE_RESET
-        for e in np.flatnonzero(resetting):
-            rng = self._rngs[e]
-            b.keys[e] = np.uint64(seed_key(np.uint64(int(rng.integers(0, 2**63)))))
-            phases[e] = rng.random()
+        reset_envs = np.flatnonzero(resetting) if resetting is not None else ()
+        phases = self._zero_phases
+        if len(reset_envs):
+            phases = np.zeros(self.num_envs)
+            for e in reset_envs:
+                rng = self._rngs[e]
+                b.keys[e] = np.uint64(seed_key(np.uint64(int(rng.integers(0, 2**63)))))
+                phases[e] = rng.random()
         args = (b.fbuf, b.ibuf, b.jdepth, b.keys, b.cfg, actions, mode, phases, b.hist, b.obs, b.rewards,
                 b.terms, b.out, b.terminated)
         if isinstance(self._kernel, AdaptiveKernel):
             # Only plain steps are timed: a reset costs many steps' work.
-            self._kernel(*args, comparable=bool((mode == MODE_STEP).all()))
+            self._kernel(*args, comparable=not len(reset_envs) and mode is self._step_modes)
         else:
             self._kernel(*args)
         if self._renderers is not None:
-            for e in np.flatnonzero(resetting):
+            for e in reset_envs:
                 self._renderers[e].reset(b, e)
             if record is not None:
-                for e in np.flatnonzero(record & ~resetting):
+                for e in np.flatnonzero(record & ~resetting if resetting is not None else record):
                     self._renderers[e].record(b, e)
 
     def _infos(self, mask: np.ndarray) -> dict[str, np.ndarray]:
-        # Every value is a row of one fresh array per kind (floats, masks), not a copy per key:
-        # two allocations instead of about sixty per step (the Python part of a step bounds what
-        # the parallel kernel can gain).
+        # Every value is a row of one fresh array per kind (outputs, reward terms, masks), not a
+        # copy per key: a handful of numpy calls per step instead of about sixty (the Python part
+        # of a step bounds what the parallel kernel can gain).
         b = self._batch
-        columns = np.ascontiguousarray(b.out[:, _INFO_SLOTS].T)
-        terms = np.ascontiguousarray(b.terms.T)
-        infos: dict[str, np.ndarray] = {}
-        for i, name in enumerate(_INFO_NAMES):
-            infos[name] = columns[i]
-            if name == "substeps":
-                infos[name] = columns[i].astype(np.int64)
-            if i == len(_OUT_NAMES) - 1:
-                for j, term in enumerate(REWARD_TERMS):
-                    infos[f"reward_{term}"] = terms[j]
-        masks = np.repeat(mask[None, :], len(infos), axis=0)
-        for i, key in enumerate(list(infos)):
-            infos[f"_{key}"] = masks[i]
+        out_rows = b.out.T.copy()
+        values = [out_rows[slot] for slot in _INFO_SLOTS]
+        values[_SUBSTEPS_AT] = values[_SUBSTEPS_AT].astype(np.int64)
+        values[_TERMS_AT:_TERMS_AT] = b.terms.T.copy()
+        infos = dict(zip(_INFO_KEYS, values))
+        infos.update(zip(_MASK_KEYS, np.repeat(mask[None, :], len(_INFO_KEYS), axis=0)))
         return infos
 
 
 #: Info keys read from ``DragBatch.out`` (in order; the reward terms follow the motion keys).
 _OUT_NAMES = ("force", "mean_force", "K", "v", "substeps", *(name for name, _ in batch.MOTION_INFO))
 _INFO_NAMES = (*_OUT_NAMES, *(f"avalanche_{name}" for name in STAT_NAMES))
-_INFO_SLOTS = np.array([batch.OUT_FORCE, batch.OUT_MEAN_FORCE, batch.OUT_K, batch.OUT_V, batch.OUT_SUBSTEPS,
-                        *(slot for _, slot in batch.MOTION_INFO),
-                        *(batch.OUT_STATS + i for i in range(len(STAT_NAMES)))])
+_INFO_SLOTS = (batch.OUT_FORCE, batch.OUT_MEAN_FORCE, batch.OUT_K, batch.OUT_V, batch.OUT_SUBSTEPS,
+               *(slot for _, slot in batch.MOTION_INFO), *(batch.OUT_STATS + i for i in range(len(STAT_NAMES))))
+_SUBSTEPS_AT = _OUT_NAMES.index("substeps")
+_TERMS_AT = len(_OUT_NAMES)
+#: Every info key in order, then their masks ``_<key>``.
+_INFO_KEYS = (*_OUT_NAMES, *(f"reward_{term}" for term in REWARD_TERMS), *_INFO_NAMES[len(_OUT_NAMES):])
+_MASK_KEYS = tuple(f"_{key}" for key in _INFO_KEYS)
 
 
 def choose_kernel(parallel: bool | str, num_envs: int):

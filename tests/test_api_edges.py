@@ -100,6 +100,40 @@ def test_longdouble_and_integer_actions_are_cast_to_float64():
     venv.step(np.zeros((2, 1), dtype=np.longdouble))
 
 
+def test_action_layouts_give_one_trajectory_and_one_compiled_kernel():
+    """Read-only, strided and float32 action arrays step like a plain float64 array, and none
+    makes numba compile another kernel (it specialises on layout and on read-only arrays)."""
+    from jam_env import batch
+
+    def run(make_actions):
+        venv = JamDragVectorEnv(4, parallel=False, **SHORT)
+        venv.reset(seed=5)
+        rows = []
+        for t in range(6):
+            base = np.array([[-1.0], [-0.5], [0.5], [1.0]]) * (-1) ** t  # exact in float32 too
+            obs, reward, *_ = venv.step(make_actions(base))
+            rows.append((obs, reward))
+        return rows
+
+    def read_only(base):
+        a = base.copy()
+        a.flags.writeable = False
+        return a
+
+    plain = run(lambda base: base)
+    compiled = len(batch.batch_step_serial.signatures)
+    variants = {"read-only": read_only,
+                "strided": lambda base: np.repeat(base, 2, axis=1)[:, ::2],
+                "broadcast": lambda base: np.broadcast_to(base, (4, 1)),
+                "float32": lambda base: base.astype(np.float32)}
+    for name, make in variants.items():
+        got = run(make)
+        for (obs, reward), (obs0, reward0) in zip(got, plain):
+            np.testing.assert_array_equal(obs, obs0, err_msg=name)
+            np.testing.assert_array_equal(reward, reward0, err_msg=name)
+    assert len(batch.batch_step_serial.signatures) == compiled, batch.batch_step_serial.signatures
+
+
 def test_only_unambiguous_action_shapes_are_reshaped():
     env = JamDragEnv(**SHORT)
     env.reset(seed=0)
