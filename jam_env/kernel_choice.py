@@ -11,12 +11,20 @@ one and re-checks now and then (the load of a machine changes), spending a
 bounded share of the time on the checks.  Both kernels compute every
 sub-environment with the same code, so the results are bit-identical whichever
 runs when.
+
+Fork safety: numba's ``omp`` layer (GNU OpenMP) terminates a process forked from
+one whose thread pool has started as soon as the child starts a parallel region
+(``multiprocessing``'s ``fork`` start method, ``os.fork``).  Both kernels here
+therefore run the serial kernel in such a child (``parallel=True`` with a one-time
+warning): the results are the same, only the threads are given up.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -26,6 +34,36 @@ PARALLEL_CHOICES = (True, False, "auto")
 #: Below this many sub-environments ``"auto"`` always runs the serial kernel: a parallel step's fork
 #: and join (~10 µs) then costs about as much as the work it spreads (~1 µs per env).
 MIN_PARALLEL_ENVS = 16
+
+
+_forked_from_omp = False  # set in a child forked after the omp thread pool started
+
+
+def omp_pool_started() -> bool:
+    """Whether numba's thread pool has started in this process on the ``omp`` threading layer."""
+    layer_module = sys.modules.get("numba.np.ufunc.parallel")
+    if layer_module is None or not getattr(layer_module, "_is_initialized", False):
+        return False
+    try:
+        return layer_module.threading_layer() == "omp"
+    except ValueError:  # not initialised after all
+        return False
+
+
+def _after_fork_in_child() -> None:
+    global _forked_from_omp
+    if omp_pool_started():
+        _forked_from_omp = True
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
+def threads_allowed() -> bool:
+    """False in a process forked from one whose ``omp`` thread pool had started: a parallel
+    region would make numba terminate this process."""
+    return not _forked_from_omp
 
 
 def check_parallel(parallel: Any) -> bool | str:
@@ -46,6 +84,28 @@ def usable_threads() -> int:
     import numba
 
     return max(1, min(cores, numba.get_num_threads()))
+
+
+class ThreadedKernel:
+    """``parallel=True``: always ``parallel``, except where :func:`threads_allowed` is False; there
+    ``serial`` (same results) after a warning."""
+
+    def __init__(self, serial: Callable, parallel: Callable) -> None:
+        self.serial = serial
+        self.parallel = parallel
+        self._warned = False
+
+    def __call__(self, *args: Any) -> None:
+        if _forked_from_omp:
+            if not self._warned:
+                warnings.warn("parallel=True: this process was forked after numba's OpenMP thread pool "
+                              "started, where a parallel region would terminate it; running the serial "
+                              "kernel (same results). Start workers with the 'spawn' or 'forkserver' "
+                              "method to keep the threads.", RuntimeWarning, stacklevel=4)
+                self._warned = True
+            self.serial(*args)
+            return
+        self.parallel(*args)
 
 
 class AdaptiveKernel:
@@ -93,6 +153,10 @@ class AdaptiveKernel:
         self.history: list[tuple[bool, float, float]] = []
 
     def __call__(self, *args: Any, comparable: bool = True) -> None:
+        if _forked_from_omp:  # threads would terminate this process: serial from now on
+            self.choice = False
+            self.kernels[False](*args)
+            return
         if not comparable:
             self._run(self.choice, args)
             return

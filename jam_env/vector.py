@@ -14,7 +14,14 @@ from gymnasium.vector.utils import batch_space
 from . import batch
 from .env import RESET_INFO_KEYS, check_action, check_options, check_seed, make_spaces, restore_generator
 from .errors import InvalidArgumentError
-from .kernel_choice import MIN_PARALLEL_ENVS, AdaptiveKernel, check_parallel, usable_threads
+from .kernel_choice import (
+    MIN_PARALLEL_ENVS,
+    AdaptiveKernel,
+    ThreadedKernel,
+    check_parallel,
+    threads_allowed,
+    usable_threads,
+)
 from .physics.kernels_common import STAT_NAMES
 from .physics.rng import seed_key
 from .task import REWARD_TERMS, TaskConfig
@@ -347,10 +354,10 @@ _MASK_KEYS = tuple(f"_{key}" for key in _INFO_KEYS)
 def choose_kernel(parallel: bool | str, num_envs: int):
     """The batch kernel for a ``parallel`` setting (``"auto"``: an :class:`AdaptiveKernel` when it can pay)."""
     if parallel == "auto":
-        if num_envs < MIN_PARALLEL_ENVS or usable_threads() < 2:
+        if num_envs < MIN_PARALLEL_ENVS or usable_threads() < 2 or not threads_allowed():
             return batch.batch_step_serial
         return AdaptiveKernel(batch.batch_step_serial, batch.batch_step)
-    return batch.batch_step if parallel else batch.batch_step_serial
+    return ThreadedKernel(batch.batch_step_serial, batch.batch_step) if parallel else batch.batch_step_serial
 
 
 def check_autoreset_mode(mode: Any) -> AutoresetMode:

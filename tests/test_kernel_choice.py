@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -151,3 +152,56 @@ def test_lazy_attributes_still_work():
     assert "JamDragVectorEnv" in dir(jam_env)
     with pytest.raises(AttributeError):
         jam_env.no_such_name  # noqa: B018
+
+
+FORK_SCRIPT = r"""
+import os, pickle, sys, warnings
+import numpy as np
+import jam_env
+from jam_env import kernel_choice
+
+kw = dict(history_length=8, params={"H": 40})
+threaded = jam_env.JamDragVectorEnv(20, parallel=True, **kw)
+auto = jam_env.JamDragVectorEnv(20, parallel="auto", **kw)
+for venv in (threaded, auto):
+    venv.reset(seed=1)
+    for _ in range(40):  # starts the thread pool (and the auto kernel's first trial)
+        venv.step(np.zeros((20, 1)))
+print("layer", "omp" if kernel_choice.omp_pool_started() else "other", flush=True)
+actions = np.random.default_rng(0).uniform(-1, 1, (30, 20, 1))
+read, write = os.pipe()
+pid = os.fork()
+if pid == 0:  # the child continues both envs (threads here would terminate it under omp)
+    os.close(read)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rows = [np.concatenate([venv.step(a)[0] for venv in (threaded, auto)]) for a in actions]
+        fresh = jam_env.JamDragVectorEnv(20, **kw)
+    warned = any(issubclass(w.category, RuntimeWarning) and "forked" in str(w.message) for w in caught)
+    with os.fdopen(write, "wb") as pipe:
+        pipe.write(pickle.dumps(np.stack(rows)))
+    print("child", "warned" if warned else "silent", "fresh-serial" if fresh._kernel is jam_env.batch.batch_step_serial
+          else "fresh-other", kernel_choice.threads_allowed(), flush=True)
+    os._exit(0)
+os.close(write)
+with os.fdopen(read, "rb") as pipe:
+    child_rows = pickle.loads(pipe.read())
+_, status = os.waitpid(pid, 0)
+rows = [np.concatenate([venv.step(a)[0] for venv in (threaded, auto)]) for a in actions]
+print("status", status, "same", bool(np.array_equal(np.stack(rows), child_rows)), flush=True)
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_a_child_forked_after_the_thread_pool_started_runs_serial_and_survives():
+    """GNU OpenMP cannot start a parallel region in a forked child of a process whose pool runs:
+    numba then terminates the child.  The env's kernels fall back to the serial one there (a
+    warning for ``parallel=True``), with the same trajectory as the parent's."""
+    out = subprocess.run([sys.executable, "-c", FORK_SCRIPT], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    lines = dict(line.split(" ", 1) for line in out.stdout.splitlines())
+    assert lines["status"] == "0 same True", out.stdout + out.stderr
+    if lines["layer"] == "omp":
+        assert lines["child"] == "warned fresh-serial False", out.stdout
+    else:  # other layers are fork-safe: nothing to fall back from
+        assert lines["child"] == "silent fresh-other True", out.stdout
