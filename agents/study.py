@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import sys
 import time
@@ -94,7 +95,10 @@ def study_control(out: Path, control: str, settings: dict[str, Any], seeds: Sequ
         f"({settings['timesteps']} steps each, {workers} at a time)")
     t0 = time.perf_counter()
     if todo:
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
+        # Fresh interpreters: a forked worker inherits this process's thread pools (numba's and
+        # torch's OpenMP), which are not fork-safe once the evaluation above has started them.
+        spawn = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=spawn) as pool:
             for done in pool.map(_train_one, todo):
                 log(f"   seed {done['seed']}: {done['seconds']:.0f} s ({done['steps_per_second']:.0f} steps/s)")
     train_seconds = time.perf_counter() - t0
