@@ -29,9 +29,10 @@ from .cli import check_out_dir, check_positive, task_env_kwargs
 from .evaluate import EVAL_SEED, evaluate, markdown_table, plot_traces, share_text
 from .train_ppo import train
 
-#: Default PPO budget per control mode (a few minutes each on an idle 2-core CPU; the
-#: whole job stays within about 15 minutes even when the machine is shared).
-DEFAULT_TIMESTEPS = 400_000
+#: Default PPO budget per control mode: both modes converge well before it (stiffness by about
+#: 50k steps, velocity by about 150k), and 5 seeds at this budget match 5 at 400k (docs/agents.md,
+#: "Training budget").  The whole job takes about 2 minutes on an idle 2-core machine.
+DEFAULT_TIMESTEPS = 200_000
 
 
 def _compare(a: dict, b: dict) -> str:
