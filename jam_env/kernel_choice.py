@@ -160,18 +160,19 @@ class AdaptiveKernel:
         if not comparable:
             self._run(self.choice, args)
             return
-        if not self._trial:
-            elapsed = self._run(self.choice, args)
-            if elapsed is None:
-                return
+        if not self._trial:  # the common call, kept short: both kernels ran (warm) in the last trial
+            clock = self.clock
+            start = clock()
+            self.kernels[self.choice](*args)
+            now = clock()
             recent = self._recent
-            recent.append(elapsed)
-            self._recent_sum += elapsed
+            recent.append(now - start)
+            total = self._recent_sum + now - start
             if len(recent) > self.window:
-                self._recent_sum -= recent.popleft()
-            now = self.clock()
-            degraded = len(recent) >= self.window // 2 and self._recent_sum > self._other_mean * len(recent)
-            if now >= self._earliest and (now >= self._next_trial or degraded):
+                total -= recent.popleft()
+            self._recent_sum = total
+            if now >= self._earliest and (now >= self._next_trial or (
+                    len(recent) >= self.window // 2 and total > self._other_mean * len(recent))):
                 self._trial = True
             return
         # Alternate, starting with the kernel with fewer samples (ties: the current choice).
