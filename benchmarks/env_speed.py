@@ -8,7 +8,11 @@
    serial kernel (``parallel=False``) and the parallel one (``parallel=True``),
    first as the machine is, then while a busy process started here spins on one
    core (it ends by itself after ``--busy-seconds``, and is stopped when done).
-   Reports the default's ratio to serial in both states.
+   Reports the default's ratio to serial in both states, and (as the machine
+   is) where a step's time goes: the batch kernel within the step loop, the
+   rest of the step (Python: action check, infos, copies) and the kernel called
+   back to back with nothing in between.  The rest does not shrink with threads,
+   so it bounds what the parallel kernel can gain on the whole step.
 
 Each is measured with the neutral action (a = 0, K = 10) and with uniformly
 random actions (what exploration does; high K means many sawtooth cycles per
@@ -107,11 +111,56 @@ def print_kernel_table(title, rates):
         print(f"| {name} | {auto:.3g} | {ser:.3g} | {par:.3g} | {auto / ser:.2f}x |")
 
 
+def step_anatomy(n, steps=2000):
+    """``{kernel label: (whole step, kernel within the loop, kernel back to back)}`` in seconds per step.
+
+    Uses the vector env's internals (its ``_kernel`` and ``_run``) to time the batch kernel alone.
+    """
+    times = {}
+    for label, parallel in (("serial", False), ("parallel=True", True)):
+        venv = jam_env.JamDragVectorEnv(n, max_episode_steps=jam_env.MAX_EPISODE_STEPS, parallel=parallel)
+        venv.reset(seed=0)
+        actions = np.zeros((n, 1))
+        for _ in range(50):
+            venv.step(actions)
+        kernel, spent = venv._kernel, [0.0]
+
+        def timed(*args, kernel=kernel, spent=spent):
+            start = time.perf_counter()
+            kernel(*args)
+            spent[0] += time.perf_counter() - start
+
+        venv._kernel = timed
+        start = time.perf_counter()
+        for _ in range(steps):
+            venv.step(actions)
+        whole = (time.perf_counter() - start) / steps
+        venv._kernel = kernel
+        start = time.perf_counter()
+        for _ in range(steps):
+            venv._run(actions, venv._step_modes)
+        times[label] = (whole, spent[0] / steps, (time.perf_counter() - start) / steps)
+    return times
+
+
+def print_anatomy(times):
+    print("\nWhere a 256-env step's time goes, neutral action (us per step):\n")
+    print("| kernel | whole step | kernel in the step loop | rest of the step | kernel back to back |")
+    print("|---|---:|---:|---:|---:|")
+    for label, (whole, kernel, alone) in times.items():
+        cells = (whole, kernel, whole - kernel, alone)
+        print(f"| {label} | " + " | ".join(f"{value * 1e6:.0f}" for value in cells) + " |")
+    (ser, ser_k, ser_alone), (par, par_k, par_alone) = times["serial"], times["parallel=True"]
+    print(f"\nparallel / serial speed-up: kernel back to back {ser_alone / par_alone:.2f}x, kernel in the step "
+          f"loop {ser_k / par_k:.2f}x, whole step {ser / par:.2f}x")
+
+
 def contention(n, seconds, repeats, busy_seconds):
     print(f"\n## Vector env, {n} sub-envs, env steps/s (median of {repeats} runs of {seconds:g} s, interleaved)")
     print(f"\nbefore: {load()}")
     idle = kernel_rates(n, seconds, repeats)
     print_kernel_table("As the machine is (no busy process started):", idle)
+    print_anatomy(step_anatomy(n))
     with busy_process(busy_seconds) as spinning:
         start = time.perf_counter()
         contended = kernel_rates(n, seconds, repeats)
