@@ -220,3 +220,39 @@ def test_main_and_study_refuse_bad_input_in_one_line(tmp_path, capsys):
     assert study(["--out", str(other), "--seeds", "1", "--timesteps", "10"]) == 2
     assert "other settings" in capsys.readouterr().err
     assert (foreign / "notes.txt").read_text() == "mine"  # nothing of the user's was touched
+
+
+STUDY_AFTER_THREADS = r"""
+import sys
+import numpy as np
+import jam_env
+from jam_env import kernel_choice
+
+# Start numba's thread pool first, as the study's own evaluation does before it trains the next
+# control mode: forked training workers would then be terminated at their first parallel step.
+venv = jam_env.JamDragVectorEnv(32, parallel=True, history_length=8, params={"H": 40})
+venv.reset(seed=0)
+venv.step(np.zeros((32, 1)))
+print("pool", kernel_choice.omp_pool_started(), flush=True)
+from agents.study import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.slow
+def test_study_trains_in_workers_after_the_thread_pool_started(tmp_path):
+    out = tmp_path / "study"
+    argv = ["--out", str(out), "--control", "stiffness", "--seeds", "2", "--workers", "2",
+            "--timesteps", str(ROLLOUT), "--episodes", "2", "--tune-episodes", "1", "--oracle-horizon", "1",
+            "--env-kwarg", "history_length=8", "--env-kwarg", 'params={"H": 40}']
+    run = subprocess.run([sys.executable, "-c", STUDY_AFTER_THREADS, *argv], capture_output=True, text=True,
+                         cwd=ROOT, timeout=900)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
+    assert "Terminating" not in run.stderr and run.stdout.startswith("pool ")
+    report = json.loads((out / "study.json").read_text())
+    per_seed = report["controls"]["stiffness"]["per_seed"]
+    assert [r["seed"] for r in per_seed] == [0, 1]
+    for record in per_seed:
+        assert (out / f"ppo_stiffness_seed{record['seed']}" / "model.zip").is_file()
+        assert record["episodes"] == 2 and np.isfinite(record["returns"]["mean"])
+    assert "NaN" not in json.dumps(report)
