@@ -31,6 +31,7 @@ from .physics.kernels_common import (
     STAT_FORCE_DROP_SUM,
     STAT_FORCE_MAX,
     STAT_FORCE_SUM,
+    STAT_NAMES,
     STAT_SIZE_SQ_SUM,
     STAT_SLIP_SQ_SUM,
     STAT_SLIP_SUM,
@@ -40,6 +41,7 @@ from .physics.kernels_common import (
     STATS_LEN,
     loading_compression,
 )
+from .physics.params import check_memory
 from .task import (
     C_BUCKETS,
     C_BURN_IN,
@@ -91,6 +93,11 @@ OUT_LEN = OUT_STATS + STATS_LEN
 #: displacement caused by this decision's change of ``K`` and its position from home (cells).
 MOTION_INFO = (("relative_advance", OUT_RELATIVE_ADVANCE), ("work", OUT_WORK),
                ("stop_displacement", OUT_STOP_DISPLACEMENT), ("stop_position", OUT_STOP_POSITION))
+#: Every info key read from ``out``, with its slot, in the order the envs report them (the
+#: reward terms, from ``terms``, follow the motion keys): the one table of both envs' infos.
+OUT_INFO = (("force", OUT_FORCE), ("mean_force", OUT_MEAN_FORCE), ("K", OUT_K), ("v", OUT_V),
+            ("substeps", OUT_SUBSTEPS), *MOTION_INFO,
+            *((f"avalanche_{name}", OUT_STATS + i) for i, name in enumerate(STAT_NAMES)))
 #: Reward-term slots, in the order of ``task.REWARD_TERMS``.
 T_FORCE, T_SLIP, T_SIZE, T_PROGRESS, T_WORK = range(5)
 N_TERMS = 5
@@ -122,12 +129,6 @@ def row_layouts(cfg, n):
     """``(float_row_layout, int_row_layout)`` of one env of the task ``cfg``."""
     heap = 0 if cfg[C_BUCKETS] != 0.0 else n
     return float_row_layout(n, heap), int_row_layout(n, heap, np.int64(cfg[C_N_BUCKETS]))
-
-
-def row_lengths(cfg: np.ndarray, n: int) -> tuple[int, int]:
-    """Lengths of one env's float and int rows."""
-    f_row, i_row = row_layouts(cfg, n)
-    return f_row.end, i_row.end
 
 
 @njit(**INLINE_KERNEL)
@@ -430,13 +431,13 @@ class DragBatch:
     """Packed state of ``num_envs`` sub-environments of one ``TaskConfig``."""
 
     def __init__(self, config, num_envs: int) -> None:
-        from .physics.params import check_memory
-
         self.config = config
         self.cfg = config.config_vector()
         p = config.params
         n = p.n_springs
-        f_len, i_len = row_lengths(self.cfg, n)
+        # The row layouts are computed once here: the Python readers below use them at every call.
+        self.float_layout, self.int_layout = row_layouts(self.cfg, n)
+        f_len, i_len = self.float_layout.end, self.int_layout.end
         # Refuse sizes that cannot fit before allocating (float64 and int64 rows, plus the task buffers).
         check_memory(8 * (num_envs * (f_len + i_len + 2 * config.obs_dim + OUT_LEN + N_TERMS + 2) + n),
                      f"a batch of num_envs={num_envs} scenes with d={p.d}, H={p.H} ({n} springs each)")
@@ -520,7 +521,7 @@ class DragBatch:
     def engine_state(self, e: int) -> dict[str, np.ndarray]:
         """Views of env ``e``'s saved engine parts ``fstate, R, theta, P, istate, rcount``
         (the scratch queue left out), at the offsets the kernels use."""
-        fl, il = row_layouts(self.cfg, self.n_springs)
+        fl, il = self.float_layout, self.int_layout
         f_row, i_row = self.fbuf[e], self.ibuf[e]
         return {"fstate": f_row[fl.fstate:fl.R], "R": f_row[fl.R:fl.theta], "theta": f_row[fl.theta:fl.P],
                 "P": f_row[fl.P:fl.heap_keys], "istate": i_row[il.istate:il.rcount],

@@ -13,7 +13,6 @@ from gymnasium import spaces
 from . import batch
 from ._extras import require
 from .errors import InvalidArgumentError
-from .physics.kernels_common import STAT_NAMES
 from .physics.rng import seed_key
 from .task import REWARD_TERMS, TaskConfig
 
@@ -96,17 +95,12 @@ def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]
 #: Keys of the info dict returned by ``reset`` (a ``step`` info holds these and more).
 RESET_INFO_KEYS = ("force", "K", "v")
 
-_STAT_KEYS = tuple(f"avalanche_{name}" for name in STAT_NAMES)
-
-
 def step_info(b: batch.DragBatch, e: int) -> dict[str, Any]:
     """The info dict of env ``e`` after a decision (plain Python floats)."""
     out = b.out[e].tolist()
-    info = {"force": out[batch.OUT_FORCE], "mean_force": out[batch.OUT_MEAN_FORCE],
-            "K": out[batch.OUT_K], "v": out[batch.OUT_V], "substeps": int(out[batch.OUT_SUBSTEPS]),
-            "reward_terms": dict(zip(REWARD_TERMS, b.terms[e].tolist()))}
-    info.update((name, out[slot]) for name, slot in batch.MOTION_INFO)
-    info.update(zip(_STAT_KEYS, out[batch.OUT_STATS:]))
+    info = {name: out[slot] for name, slot in batch.OUT_INFO}
+    info["substeps"] = int(info["substeps"])
+    info["reward_terms"] = dict(zip(REWARD_TERMS, b.terms[e].tolist()))
     return info
 
 

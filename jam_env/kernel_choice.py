@@ -29,8 +29,6 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-#: Accepted values of the vector env's ``parallel`` argument.
-PARALLEL_CHOICES = (True, False, "auto")
 #: Below this many sub-environments ``"auto"`` always runs the serial kernel: a parallel step's fork
 #: and join (~10 µs) then costs about as much as the work it spreads (~1 µs per env).
 MIN_PARALLEL_ENVS = 16

@@ -40,7 +40,7 @@ except ImportError:
     require("train", "jam_env.sb3", ("stable_baselines3",))
     raise
 
-from .env import RESET_INFO_KEYS, check_action, check_options
+from .env import RESET_INFO_KEYS, check_options
 from .errors import InvalidArgumentError, unexpected_keyword
 from .vector import JamDragVectorEnv
 
@@ -80,7 +80,6 @@ class JamDragSB3VecEnv(VecEnv):
         self.venv = JamDragVectorEnv(num_envs, max_episode_steps=max_episode_steps,
                                      autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
-        self._action_shape = (num_envs, self.venv.config.action_dim)
         self._actions: np.ndarray | None = None
         self.render_mode = None
         if seed is not None:
@@ -96,7 +95,7 @@ class JamDragSB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = check_action(actions, self._action_shape, name="actions")
+        self._actions = actions  # checked by the vector env's step, as every action is
 
     def step_wait(self):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)

@@ -173,6 +173,11 @@ class TaskConfig:
         return 0.5 * p.k_t * (p.theta_low + p.theta_span)
 
     @property
+    def v_ref(self) -> float:
+        """Reference velocity of the progress term and of lengths per decision: the scene's ``v``, or 1 if 0."""
+        return self.params.v if self.params.v > 0 else 1.0
+
+    @property
     def max_normalised_force(self) -> float:
         """Upper bound of ``(F-F0)/force_scale``: every spring at its largest threshold."""
         p = self.params
@@ -195,7 +200,7 @@ class TaskConfig:
         c[C_W_PROGRESS], c[C_W_WORK] = w["progress"], w["work"]
         c[C_STOP_STROKE] = np.inf if self.stop_stroke is None else self.stop_stroke
         c[C_PROGRESS_RELATIVE] = float(self.progress == "relative")
-        c[C_V_REF] = p.v if p.v > 0 else 1.0
+        c[C_V_REF] = self.v_ref
         c[C_CONTROL] = CONTROLS.index(self.control)
         c[C_MAX_SUBSTEPS] = self.max_substeps
         c[C_TERMINATE_SPANNING] = float(self.terminate_on_spanning)
@@ -242,7 +247,7 @@ def control_bounds(config: TaskConfig) -> tuple[float, float, float, float]:
 def loading_per_decision(config: TaskConfig, K: float, v: float) -> float:
     """Compression of one decision at ``(K, v)``: ``K*v*decision_time/(k_t+K)`` (eq. 3: ``/k_t``)."""
     p = config.params
-    return float(loading_compression(K, v, config.decision_time, p.k_t, p.exact))
+    return float(loading_compression.py_func(K, v, config.decision_time, p.k_t, p.exact))  # as plain Python
 
 
 def estimated_resets(config: TaskConfig, K: float, v: float) -> float:
@@ -268,8 +273,7 @@ def check_derived_scales(config: TaskConfig) -> None:
     check_scale("max_normalised_force", config.max_normalised_force, names)
     check_scale("the slip scale K/force_scale", p.K / scale, f"K={p.K!r}, {names}")
     check_scale("K_range[1]/K_range[0]", K_hi / K_lo, f"K_range={config.K_range!r}", low=1.0, high=MAX_RATIO)
-    v_ref = p.v if p.v > 0 else 1.0
-    check_scale("the progress term v/v_ref (v_ref: the scene's v, or 1 if 0)", v_hi / v_ref,
+    check_scale("the progress term v/v_ref (v_ref: the scene's v, or 1 if 0)", v_hi / config.v_ref,
                 f"v_range={config.v_range!r}, v={p.v!r}", low=0.0, high=MAX_RATIO)
     # A sub-step compresses at most du: springs hold at most W + du, the slip is at most k_t*(W+du)/K.
     du = min(config.max_compression_per_step, loading_per_decision(config, K_hi, v_hi))

@@ -22,7 +22,6 @@ from .kernel_choice import (
     threads_allowed,
     usable_threads,
 )
-from .physics.kernels_common import STAT_NAMES
 from .physics.rng import seed_key
 from .task import REWARD_TERMS, TaskConfig
 from .validation import check_int as _check_int
@@ -140,7 +139,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        self._run(self._zero_actions, np.where(mask, MODE_RESET, MODE_SKIP).astype(np.int8), mask)
+        self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP))
         self._elapsed[mask] = 0
         self._autoreset = self._autoreset & ~mask
         self._has_reset = True
@@ -163,10 +162,10 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         any_reset = bool(resetting.any())
         if any_reset:
             stepped = ~resetting
-            self._run(a, np.where(resetting, MODE_RESET, MODE_STEP).astype(np.int8), resetting, stepped)
+            self._run(a, modes(resetting, MODE_RESET, MODE_STEP))
         else:
             stepped = self._all_envs
-            self._run(a, self._step_modes, None, stepped)
+            self._run(a, self._step_modes)
         b = self._batch
         self._elapsed += 1
         if any_reset:
@@ -180,7 +179,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         else:
             truncated = self._elapsed >= self.max_episode_steps
         done = terminated | truncated
-        infos = self._report(stepped, resetting) if any_reset else self._infos(stepped)
+        infos = self._report(stepped, resetting)
         if mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
             for e in np.flatnonzero(done):
@@ -190,7 +189,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 if not key.startswith("_"):
                     final_info[key] = np.where(done, value, np.zeros_like(value))
                     final_info[f"_{key}"] = done.copy()
-            self._run(self._zero_actions, np.where(done, MODE_RESET, MODE_SKIP).astype(np.int8), done)
+            self._run(self._zero_actions, modes(done, MODE_RESET, MODE_SKIP))
             self._elapsed[done] = 0
             infos = self._report(~done, done)
             infos.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info,
@@ -288,7 +287,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
     def _report(self, stepped: np.ndarray, reset: np.ndarray) -> dict[str, np.ndarray]:
         """Infos as ``SyncVectorEnv`` reports them: step keys for ``stepped``, reset keys for ``reset``."""
-        if stepped.all():
+        if stepped is self._all_envs or stepped.all():
             return self._infos(stepped)
         either = stepped | reset
         infos = self._infos(either)
@@ -298,12 +297,14 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             infos[key][~mask] = 0
         return infos
 
-    def _run(self, actions: np.ndarray, mode: np.ndarray, resetting: np.ndarray | None = None,
-             record: np.ndarray | None = None) -> None:
-        """Run the batch kernel; ``resetting`` marks the sub-envs whose ``mode`` is ``MODE_RESET``
-        (None: none), ``record`` those a renderer records after the step."""
+    def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
+        """Run the batch kernel; ``mode[e]`` is ``MODE_SKIP``, ``MODE_STEP`` or ``MODE_RESET``.
+
+        ``self._step_modes`` (every sub-env steps) is the common case: nothing to seed or reset.
+        """
         b = self._batch
-        reset_envs = np.flatnonzero(resetting) if resetting is not None else ()
+        plain_step = mode is self._step_modes
+        reset_envs = () if plain_step else np.flatnonzero(mode == MODE_RESET)
         phases = self._zero_phases
         if len(reset_envs):
             phases = np.zeros(self.num_envs)
@@ -314,16 +315,14 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         args = (b.fbuf, b.ibuf, b.jdepth, b.keys, b.cfg, actions, mode, phases, b.hist, b.obs, b.rewards,
                 b.terms, b.out, b.terminated)
         if isinstance(self._kernel, AdaptiveKernel):
-            # Only plain steps are timed: a reset costs many steps' work.
-            self._kernel(*args, comparable=not len(reset_envs) and mode is self._step_modes)
+            self._kernel(*args, comparable=plain_step)  # only plain steps are timed: a reset costs many steps
         else:
             self._kernel(*args)
         if self._renderers is not None:
             for e in reset_envs:
                 self._renderers[e].reset(b, e)
-            if record is not None:
-                for e in np.flatnonzero(record & ~resetting if resetting is not None else record):
-                    self._renderers[e].record(b, e)
+            for e in np.flatnonzero(mode == MODE_STEP):
+                self._renderers[e].record(b, e)
 
     def _infos(self, mask: np.ndarray) -> dict[str, np.ndarray]:
         # Every value is a row of one fresh array per kind (outputs, reward terms, masks), not a
@@ -339,16 +338,18 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         return infos
 
 
-#: Info keys read from ``DragBatch.out`` (in order; the reward terms follow the motion keys).
-_OUT_NAMES = ("force", "mean_force", "K", "v", "substeps", *(name for name, _ in batch.MOTION_INFO))
-_INFO_NAMES = (*_OUT_NAMES, *(f"avalanche_{name}" for name in STAT_NAMES))
-_INFO_SLOTS = (batch.OUT_FORCE, batch.OUT_MEAN_FORCE, batch.OUT_K, batch.OUT_V, batch.OUT_SUBSTEPS,
-               *(slot for _, slot in batch.MOTION_INFO), *(batch.OUT_STATS + i for i in range(len(STAT_NAMES))))
-_SUBSTEPS_AT = _OUT_NAMES.index("substeps")
-_TERMS_AT = len(_OUT_NAMES)
+_INFO_SLOTS = tuple(slot for _, slot in batch.OUT_INFO)
+_OUT_KEYS = tuple(name for name, _ in batch.OUT_INFO)
+_SUBSTEPS_AT = _OUT_KEYS.index("substeps")
+_TERMS_AT = _OUT_KEYS.index(batch.MOTION_INFO[-1][0]) + 1  # the reward terms follow the motion keys
 #: Every info key in order, then their masks ``_<key>``.
-_INFO_KEYS = (*_OUT_NAMES, *(f"reward_{term}" for term in REWARD_TERMS), *_INFO_NAMES[len(_OUT_NAMES):])
+_INFO_KEYS = (*_OUT_KEYS[:_TERMS_AT], *(f"reward_{term}" for term in REWARD_TERMS), *_OUT_KEYS[_TERMS_AT:])
 _MASK_KEYS = tuple(f"_{key}" for key in _INFO_KEYS)
+
+
+def modes(mask: np.ndarray, where_true: int, where_false: int) -> np.ndarray:
+    """The kernel's per-env mode array: ``where_true`` where ``mask`` holds, else ``where_false``."""
+    return np.where(mask, where_true, where_false).astype(np.int8)
 
 
 def choose_kernel(parallel: bool | str, num_envs: int):

@@ -16,7 +16,7 @@ from jam_env.task import TaskConfig
 
 
 @pytest.mark.parametrize("params", [None, {"g0": 0.7, "g1": 0.7}])  # bucket queue, heap queue
-def test_row_layouts_are_contiguous_and_match_row_lengths(params):
+def test_row_layouts_are_contiguous_and_size_the_batch_rows(params):
     config = TaskConfig.from_kwargs(params=params)
     cfg = config.config_vector()
     n = config.params.n_springs
@@ -24,7 +24,9 @@ def test_row_layouts_are_contiguous_and_match_row_lengths(params):
     assert f_row.fstate == 0 and i_row.istate == 0
     assert f_row.R - f_row.fstate == fast.FSTATE_LEN and i_row.rcount - i_row.istate == fast.ISTATE_LEN
     assert list(f_row) == sorted(f_row) and list(i_row) == sorted(i_row)
-    assert (f_row.end, i_row.end) == batch.row_lengths(cfg, n)
+    b = batch.DragBatch(config, 2)
+    assert (b.fbuf.shape, b.ibuf.shape) == ((2, f_row.end), (2, i_row.end))
+    assert (b.float_layout, b.int_layout) == (f_row, i_row)
     heap = i_row.queue - i_row.heap_index
     assert heap == f_row.end - f_row.heap_keys == (0 if cfg[batch.C_BUCKETS] else n)
 

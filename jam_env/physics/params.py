@@ -211,7 +211,8 @@ class DragParams:
         K = self.K if K is None else K
         v = self.v if v is None else v
         dt = self.dt if dt is None else dt
-        return float(loading_compression(K, v, dt, self.k_t, self.exact))
+        # The kernel's own formula, run as plain Python (a compiled call would load numba's compiler here).
+        return float(loading_compression.py_func(K, v, dt, self.k_t, self.exact))
 
     def loading_slope(self, K: float | None = None) -> float:
         """``(1/v) dF/dt`` during loading: ``k_t*K/(k_t+K)`` (exact) or ``K`` (eq. 3)."""

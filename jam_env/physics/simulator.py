@@ -16,7 +16,7 @@ import numpy as np
 
 from ..validation import check_int, check_real
 from . import fast, reference
-from .failure_queue import Q_LEN, bucket_count, queue_parameters, use_buckets
+from .failure_queue import Q_LEN, queue_parameters
 from .kernels_common import STAT_FORCE_MAX, STAT_NAMES, new_stats
 from .params import DragParams, check_memory
 from .rng import seed_key, threshold_draws
@@ -274,8 +274,8 @@ def engine_bytes(params: DragParams, engine: str) -> int:
     n = params.n_springs
     if engine == "reference":
         return n * (8 * 4 + 1)
-    buckets = use_buckets(params.theta_low, params.theta_span)
-    return 8 * (6 * n + (bucket_count(n) if buckets else 2 * n))
+    buckets, n_buckets, _ = queue_parameters(params.theta_low, params.theta_span, n)
+    return 8 * (6 * n + (n_buckets if buckets else 2 * n))
 
 
 def _array_shapes(engine: str, n: int) -> dict[str, tuple[int, ...]]:
