@@ -48,13 +48,13 @@ def task_env_kwargs(parser: argparse.ArgumentParser, task: str, overrides: list[
 SETTINGS_FILE = "settings.json"
 
 
-def write_json_atomic(path: Path, data: Any) -> None:
+def write_json_atomic(path: Path, data: Any, indent: int | None = None) -> None:
     """Write to a temporary file in the same directory, then rename it over ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh)
+            json.dump(data, fh, indent=indent)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -114,7 +114,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         plot_traces(results, out / f"forces_{control}.png")
         results["verdict"] = verdict(results)
         results["training"] = training
-        results["seconds"] = {"train": t_train, "baselines_and_eval": time.perf_counter() - t_eval}
+        # Beside evaluate()'s per-controller times, not instead of them.
+        results["seconds"].update(train=t_train, baselines_and_eval=time.perf_counter() - t_eval)
         report["modes"][control] = results
         table = markdown_table(results) + "\n" + "\n".join(f"- {v}" for v in results["verdict"]) + "\n"
         tables.append(table)

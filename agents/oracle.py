@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 import jam_env
+from jam_env.validation import check_int
 
 from .baselines import EVAL_SEED, Controller, parse_env_overrides, run_episodes, task_config
 
@@ -58,12 +59,6 @@ def candidate_sequences(kind: str, levels: Sequence[float], horizon: int, action
     raise ValueError(f"candidates must be one of {CANDIDATE_KINDS}; got {kind!r}")
 
 
-def _check_positive_int(name: str, value: Any, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= high:
-        raise ValueError(f"{name} must be an integer in [1, {high}]; got {value!r}")
-    return int(value)
-
-
 class PlannerController(Controller):
     """Receding-horizon planner over candidate action sequences (see the module docstring).
 
@@ -82,8 +77,8 @@ class PlannerController(Controller):
     def __init__(self, env_kwargs: dict[str, Any], *, horizon: int = 2,
                  levels: Sequence[float] = (-1.0, 0.0, 1.0), candidates: str = "two_segment", switch: int = 1,
                  max_episode_steps: int = jam_env.MAX_EPISODE_STEPS, shrink: bool = True) -> None:
-        self.horizon = _check_positive_int("horizon", horizon, MAX_HORIZON)
-        self.switch = _check_positive_int("switch", switch, MAX_HORIZON)
+        self.horizon = check_int("horizon", horizon, 1, MAX_HORIZON)
+        self.switch = check_int("switch", switch, 1, MAX_HORIZON)
         levels = [float(x) for x in levels]
         if not levels or not all(np.isfinite(x) and -1.0 <= x <= 1.0 for x in levels):
             raise ValueError(f"levels must be a non-empty list of numbers in [-1, 1]; got {levels!r}")
@@ -99,7 +94,7 @@ class PlannerController(Controller):
         self.levels = levels
         self.candidates = candidates
         self.sequences = candidate_sequences(candidates, levels, self.horizon, dim, self.switch)
-        self.max_episode_steps = _check_positive_int("max_episode_steps", max_episode_steps, 1 << 62)
+        self.max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1, 1 << 62)
         self.shrink = bool(shrink)
         self._plan_env: jam_env.JamDragVectorEnv | None = None
         self._decision = 0

@@ -37,7 +37,7 @@ import jam_env
 
 from .aggregate import gain_share, iqm, stratified_bootstrap_ci
 from .baselines import TRAIN_SEED, run_episodes, sweep_constant, tune_threshold_rule
-from .cli import check_out_dir, check_positive, claim_results_dir, task_env_kwargs
+from .cli import check_out_dir, check_positive, claim_results_dir, task_env_kwargs, write_json_atomic
 from .evaluate import EVAL_SEED, PPOController, evaluate, summarise
 from .train_ppo import train
 
@@ -80,7 +80,7 @@ def _cached(path: Path, make) -> Any:
         except (OSError, ValueError) as err:
             raise StudyDirError(f"{path} is not readable JSON ({err}); delete it to recompute") from None
     value = make()
-    path.write_text(json.dumps(value, indent=2))
+    write_json_atomic(path, value, indent=2)  # a killed study resumes from what was written whole
     return value
 
 
@@ -250,7 +250,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"python -m agents.study: error: {err}", file=sys.stderr)
         return 2
     report["wall_seconds"] = time.perf_counter() - t0
-    (out / STUDY_FILE).write_text(json.dumps(report, indent=2))
+    write_json_atomic(out / STUDY_FILE, report, indent=2)
     text = markdown(report)
     (out / "study.md").write_text(text)
     plot_study(report, out)

@@ -354,9 +354,8 @@ def train(**settings: Any) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from jam_env.task import TaskConfig
-
-    from .baselines import parse_env_overrides
+    from .baselines import parse_env_overrides, task_config
+    from .cli import check_out_dir, check_positive
 
     docs, default = field_docs(Args), Args()
     parser = argparse.ArgumentParser(prog="python -m agents.train_ppo", description=__doc__.split("\n\n")[0])
@@ -374,18 +373,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     parser.add_argument("--threads", type=int, default=default.torch_threads, help=docs["torch_threads"])
     args = parser.parse_args(argv)
-    for flag in ("timesteps", "checkpoint_every", "threads"):
-        value = getattr(args, flag)
-        if value is not None and value < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be at least 1; got {value}")
-    out = Path(args.out)
-    if not args.out or out.exists() and not out.is_dir() or not out.resolve().parent.is_dir():
-        parser.error(f"--out {args.out!r} must be a directory or a new name in an existing directory")
+    check_positive(parser, args, ("timesteps", "checkpoint_every", "threads"))
+    check_out_dir(parser, args.out)
     if not Path(args.hyperparams).is_file():
         parser.error(f"--hyperparams {args.hyperparams!r} is not a file")
     env_kwargs = parse_env_overrides(args.env_kwarg)
     try:
-        TaskConfig.from_kwargs(**{**env_kwargs, "control": args.control})
+        task_config({**env_kwargs, "control": args.control})
     except ValueError as err:
         parser.error(f"--env-kwarg: {err}")
     result = train(out=args.out, timesteps=args.timesteps, seed=args.seed, control=args.control,
