@@ -74,10 +74,19 @@ def _writable(path: Path) -> None:
     tempfile.TemporaryFile(dir=path).close()
 
 
+def _uid() -> int:
+    return os.getuid() if hasattr(os, "getuid") else 0
+
+
+def _temp_root_path() -> Path:
+    """Where the temp-dir fallback cache of this user lives."""
+    return Path(tempfile.gettempdir()) / f"jam_env-cache-{_uid()}"
+
+
 def _private_temp_root() -> Path:
     """A directory under the temp dir owned by this user only (raises ``OSError`` if none)."""
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    path = Path(tempfile.gettempdir()) / f"jam_env-cache-{uid}"
+    uid = _uid()
+    path = _temp_root_path()
     try:
         path.mkdir(mode=0o700)
     except FileExistsError:
@@ -114,6 +123,8 @@ def install_locator(cache_dir: Path) -> None:
     """Make numba cache every function of this copy of jam_env under ``cache_dir``, keyed by :func:`fingerprint`."""
     from numba.core.caching import CacheImpl, _CacheLocator
 
+    checked: set[str] = set()  # cache paths already made and checked (one per source directory)
+
     class JamEnvCacheLocator(_CacheLocator):
         """Cache location and freshness stamp for functions defined in this copy of jam_env."""
 
@@ -141,7 +152,9 @@ def install_locator(cache_dir: Path) -> None:
             except (OSError, ValueError):
                 return None  # not ours: numba's own locators decide
             self = cls(py_func, py_file)
-            self.ensure_cache_path()  # checked writable by resolve(); an error here is real
+            if self._cache_path not in checked:  # every kernel of a module shares its source directory's path
+                self.ensure_cache_path()  # checked writable by resolve(); an error here is real
+                checked.add(self._cache_path)
             return self
 
     JamEnvCacheLocator.package_dir = PACKAGE_DIR
@@ -165,8 +178,7 @@ def cache_files(root: Path) -> list[Path]:
 
 def roots() -> list[Path]:
     """Every root this user's kernels may be cached under: the default and the temp fallback."""
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    out = [default_root(), Path(tempfile.gettempdir()) / f"jam_env-cache-{uid}"]
+    out = [default_root(), _temp_root_path()]
     return list(dict.fromkeys(out))
 
 

@@ -583,8 +583,8 @@ def _claim_row(claim: dict[str, Any], entry: dict[str, Any], quick: bool) -> dic
 
 
 def analyse(budget: Budget, tasks: list[dict[str, Any]], results: list[dict[str, Any]],
-            executor: ex.Executor) -> tuple[dict[str, Any], Findings]:
-    """Turn task results into ``results.json`` entries and the data behind the figures.
+            executor: ex.Executor) -> Findings:
+    """Turn task results into ``results.json`` entries (``.entries``) and the data behind the figures.
 
     The power-law fits of every figure run together on ``executor``, largest sample first.
     """
@@ -597,12 +597,11 @@ def analyse(budget: Budget, tasks: list[dict[str, Any]], results: list[dict[str,
     found.fits = {key: r for (key, _), r in zip(fits, done)}
     for figure in FIGURES:
         figure.analyse(found)
-    return found.entries, found
+    return found
 
 
-def save_figures(found: Findings, out: dict[str, Any], outdir: Path) -> list[Path]:
-    """One PNG per figure of the paper, in its axes (Agg backend); ``out`` is ``found.entries``."""
-    require("paper", "jam_env.reproduce's figures")
+def save_figures(found: Findings, outdir: Path) -> list[Path]:
+    """One PNG per figure of the paper, in its axes (Agg backend)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -674,9 +673,10 @@ def reproduce(outdir: str | os.PathLike = "runs/reproduce", quick: bool = False,
     tasks = build_tasks(budget)
     results = executor.map(run_task, tasks, desc=f"simulations ({budget.name})")
     t_sim = time.perf_counter() - t0
-    entries, figs = analyse(budget, tasks, results, executor)
+    found = analyse(budget, tasks, results, executor)
+    entries = found.entries
     rows = [_claim_row(c, entries[c["key"]], quick) for c in CLAIMS if c["key"] in entries]
-    paths = save_figures(figs, entries, outdir) if figures else []
+    paths = save_figures(found, outdir) if figures else []
     elapsed = time.perf_counter() - t0
     doc = {"mode": budget.name, "budget": dataclasses.asdict(budget), "claims": rows,
            "elapsed_seconds": elapsed, "simulation_seconds": t_sim,
