@@ -8,11 +8,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.wrappers import TimeLimit
+from scenes import SHORT
 
 import jam_env
 from jam_env import InvalidArgumentError, JamDragEnv, JamDragVectorEnv, TaskConfig
-
-SHORT = dict(history_length=8, params={"H": 40})
 
 
 def time_limit(env) -> TimeLimit:

@@ -11,11 +11,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from scenes import SHORT
 
 import jam_env
 from jam_env import CONTROLS, JamDragEnv
-
-SHORT = dict(history_length=8, params={"H": 40})
 
 
 def rollout(env, n, seed, actions_seed=0):

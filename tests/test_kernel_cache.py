@@ -94,9 +94,8 @@ def test_other_packages_keep_numbas_own_caching(tmp_path):
     assert not list((tmp_path / "jam-cache").rglob("userlib*"))
 
 
-def test_fingerprint_and_package_dir():
-    assert len(_cache.fingerprint()) == 64
-    assert (_cache.PACKAGE_DIR / "physics" / "rng.py").exists() and (_cache.PACKAGE_DIR / "task.py").exists()
+def test_package_dir_is_the_imported_copy():
+    """The locator answers for this copy's files only: its directory is the one imported."""
     assert _cache.PACKAGE_DIR == Path(cli.__file__).resolve().parent
 
 

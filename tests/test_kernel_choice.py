@@ -10,12 +10,11 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from scenes import SHORT
 
 import jam_env
 from jam_env import batch
 from jam_env.kernel_choice import AdaptiveKernel, check_parallel
-
-SHORT = dict(history_length=8, params={"H": 40})
 
 
 def trace(venv, steps=40, seed=3):

@@ -23,7 +23,7 @@ def test_motion_info_matches_an_independent_recomputation(kwargs):
     env.reset(seed=11)
     seed_int = engine_seed(11)
     actions = np.random.default_rng(5).uniform(-1, 1, size=(120, env.action_space.shape[0]))
-    K_prev, position, total_rel, spanning = env._batch.out[0, 0], 0.0, 0.0, 0
+    K_prev, position, spanning = env._batch.out[0, 0], 0.0, 0
     for a in actions:
         sim = simulator_at(env, seed_int)
         force_before = sim.force
@@ -41,7 +41,6 @@ def test_motion_info_matches_an_independent_recomputation(kwargs):
         if env.config.stop_stroke is not None:
             assert abs(info["stop_position"]) <= env.config.stop_stroke * (1 + 1e-12)
         K_prev = K
-        total_rel += rel
         spanning += info["avalanche_spanning"]
     assert spanning > 0  # the episode saw system-spanning avalanches
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from scenes import SHORT
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import jam_env  # noqa: F401  (registers JamDrag-v0)
 from jam_env.sb3 import JamDragSB3VecEnv
 
-SHORT = dict(history_length=8, params={"H": 40})
 N_ENVS = 3
 MAX_STEPS = 5
 

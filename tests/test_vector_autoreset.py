@@ -6,11 +6,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from scenes import SHORT
 
 import jam_env
 from jam_env import JamDragVectorEnv
 
-SHORT = dict(history_length=8, params={"H": 40})
 N_ENVS = 3
 MAX_STEPS = 4
 
