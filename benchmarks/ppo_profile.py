@@ -10,7 +10,7 @@ The env time is measured around the adapter's ``reset``/``step_wait``
 same number of sub-envs, no learner) is measured in the same state, so the
 last column says how much of the env's speed training keeps.
 
-PPO uses the zoo hyperparameters of ``agents/hyperparams/ppo.yml`` (16 envs);
+PPO is set up as ``agents.train_ppo`` trains it: ``agents/hyperparams/ppo.yml`` (16 envs, ``VecNormalize``);
 SAC uses SB3's defaults with 4 envs (one gradient step per env step, so it is
 much slower per step).  A short warm-up run compiles the kernels first.
 
@@ -30,32 +30,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from _busy import busy_process, load  # noqa: E402
 
-from agents.train_ppo import TimedVecEnv, load_hyperparams  # noqa: E402
+from agents.train_ppo import HYPERPARAMS, Recipe, make_vec_env  # noqa: E402
 
-PPO_KEYS = ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate", "clip_range", "ent_coef",
-            "vf_coef", "max_grad_norm", "policy_kwargs")
 SAC_ENVS = 4
 
 
 def make(algo: str, threads: int, seed: int = 0):
+    """The model, its env timer and the adapter: PPO exactly as ``agents.train_ppo`` sets it up
+    (``ppo.yml``, ``VecNormalize``), SAC with SB3's defaults."""
     import torch
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.vec_env import VecMonitor
-
-    from jam_env.sb3 import JamDragSB3VecEnv
 
     torch.set_num_threads(threads)
     if algo == "PPO":
-        hp = load_hyperparams()
-        venv = JamDragSB3VecEnv(hp["n_envs"], seed=seed, **hp.get("env_kwargs", {}))
-        timed = TimedVecEnv.wrap(venv)
-        model = PPO("MlpPolicy", VecMonitor(timed), seed=seed, device="cpu", verbose=0,
-                    **{k: hp[k] for k in PPO_KEYS if k in hp})
+        recipe = Recipe.load(HYPERPARAMS)
+        venv, timed = make_vec_env(recipe.n_envs, seed, recipe.env_kwargs, recipe.normalize, recipe.gamma)
+        model = PPO(recipe.policy, venv, seed=seed, device="cpu", verbose=0, **recipe.ppo)
     else:
-        venv = JamDragSB3VecEnv(SAC_ENVS, seed=seed)
-        timed = TimedVecEnv.wrap(venv)
-        model = SAC("MlpPolicy", VecMonitor(timed), seed=seed, device="cpu", verbose=0, learning_starts=200)
-    return model, timed, venv
+        venv, timed = make_vec_env(SAC_ENVS, seed, {}, None, 0.99)
+        model = SAC("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, learning_starts=200)
+    return model, timed, timed.venv
 
 
 def train_rate(algo: str, threads: int, steps: int) -> dict[str, float]:
@@ -89,7 +83,7 @@ def raw_env_rate(num_envs: int, steps: int = 2000) -> float:
 
 def measure(args, label: str) -> list[tuple]:
     rows = []
-    raw = {n: raw_env_rate(n) for n in (load_hyperparams()["n_envs"], SAC_ENVS)}
+    raw = {n: raw_env_rate(n) for n in (Recipe.load(HYPERPARAMS).n_envs, SAC_ENVS)}
     for algo, steps in (("PPO", args.ppo_steps), ("SAC", args.sac_steps)):
         for threads in args.threads:
             r = train_rate(algo, threads, steps)
