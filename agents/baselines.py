@@ -22,7 +22,7 @@ import numpy as np
 
 import jam_env
 from jam_env.task import TaskConfig
-from jam_env.vector import VECTOR_ONLY_KWARGS
+from jam_env.task.vector import VECTOR_ONLY_KWARGS
 
 #: Seeds of the sweeps and rule tuning (PPO trains on ``--seed`` streams, below 10**6).
 TRAIN_SEED = 10_000

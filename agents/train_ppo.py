@@ -86,7 +86,7 @@ def make_vec_env(n_envs: int, seed: int, env_kwargs: dict[str, Any], normalize: 
     """SB3 adapter -> timing -> VecMonitor -> (VecNormalize, loaded from ``norm_path`` if given)."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from jam_env.sb3 import JamDragSB3VecEnv
+    from jam_env.task.sb3 import JamDragSB3VecEnv
 
     venv = JamDragSB3VecEnv(n_envs, seed=seed, **env_kwargs)
     timed = TimedVecEnv.wrap(venv)

@@ -25,7 +25,7 @@ import json, os, sys, time
 import numpy as np
 import numba
 import jam_env
-from jam_env import batch
+from jam_env.engine import batch
 n, steps, chunk = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 out = {}
 for name, parallel in (("serial", False), ("parallel", True)):

@@ -67,7 +67,7 @@ def train_rate(algo: str, threads: int, steps: int) -> dict[str, float]:
 
 
 def raw_env_rate(num_envs: int, steps: int = 2000) -> float:
-    from jam_env.sb3 import JamDragSB3VecEnv
+    from jam_env.task.sb3 import JamDragSB3VecEnv
 
     venv = JamDragSB3VecEnv(num_envs, seed=0)
     venv.reset()

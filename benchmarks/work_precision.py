@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from jam_env import DragParams, Simulator  # noqa: E402
-from jam_env.analysis.powerlaw_fit import fit_power_law  # noqa: E402
+from jam_env.paper.analysis.powerlaw_fit import fit_power_law  # noqa: E402
 
 CYCLE_T4 = 0.39  # measured period / eq. 4 estimate (docs/reproduce.md), used only to size runs
 

@@ -6,15 +6,18 @@ vector entry point takes ``autoreset_mode`` as a keyword of ``gym.make_vec``).
 
 from gymnasium.envs.registration import register, registry
 
+from . import _compat
 from ._version import __version__ as __version__
-from .env import JamDragEnv
+from .engine import AVALANCHE_DTYPE, ENGINES, DragParams, RunResult, Simulator, simulate
 from .errors import InvalidArgumentError
-from .physics import AVALANCHE_DTYPE, ENGINES, DragParams, RunResult, Simulator, simulate
 from .task import CONTROLS, REWARD_TERMS, SCENES, TaskConfig
+from .task.env import JamDragEnv
+
+_compat.install()  # the 0.2 module paths (jam_env.physics, jam_env.env, ...) with a DeprecationWarning
 
 #: Imported at first use (``jam_env.JamDragVectorEnv``, or ``gym.make_vec`` through the registry's
 #: entry point), so that ``import jam_env`` stays light.
-_LAZY = {"JamDragVectorEnv": "vector"}
+_LAZY = {"JamDragVectorEnv": "task.vector"}
 
 #: Decisions per episode: 2000 time units, about 5 sawtooth cycles of the default scene at K = 1
 #: and 50 at the neutral K = 10.
@@ -36,8 +39,8 @@ for _task_id, _kwargs in TASK_IDS.items():
     if _task_id not in registry:
         register(
             id=_task_id,
-            entry_point="jam_env.env:JamDragEnv",
-            vector_entry_point="jam_env.vector:JamDragVectorEnv",
+            entry_point="jam_env.task.env:JamDragEnv",
+            vector_entry_point="jam_env.task.vector:JamDragVectorEnv",
             max_episode_steps=MAX_EPISODE_STEPS,
             kwargs=dict(_kwargs),
         )

@@ -93,8 +93,8 @@ def _reproduce_args(parser: argparse.ArgumentParser) -> Runner:
 
 def _reproduce_run(args: argparse.Namespace) -> int:
     require("paper", "python -m jam_env reproduce")
-    from .analysis.executors import make_executor
-    from .reproduce import print_report, reproduce
+    from .paper.analysis.executors import make_executor
+    from .paper.reproduce import print_report, reproduce
 
     if args.scheduler and args.executor not in ("dask", "ray"):
         raise SystemExit("error: --scheduler/--address needs --executor dask or ray")
@@ -136,9 +136,9 @@ def _demo_run(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from .analysis.observables import mean_estimate, spanning_steps
-    from .physics import DragParams, Simulator
-    from .physics.simulator import work_per_step
+    from .engine import DragParams, Simulator
+    from .engine.simulator import work_per_step
+    from .paper.analysis.observables import mean_estimate, spanning_steps
 
     try:  # every input is checked before the run starts
         params = DragParams.paper(H=args.H, d=args.d)

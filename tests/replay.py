@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium.utils import seeding
 
-from jam_env.physics.simulator import STATE_FORMAT, STATE_VERSION, Simulator
+from jam_env.engine.simulator import STATE_FORMAT, STATE_VERSION, Simulator
 
 
 def engine_seed(reset_seed: int) -> int:

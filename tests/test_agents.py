@@ -226,7 +226,7 @@ STUDY_AFTER_THREADS = r"""
 import sys
 import numpy as np
 import jam_env
-from jam_env import kernel_choice
+from jam_env.task import kernel_choice
 
 # Start numba's thread pool first, as the study's own evaluation does before it trains the next
 # control mode: forked training workers would then be terminated at their first parallel step.

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from jam_env.analysis import (
+from jam_env.paper.analysis import (
     SerialExecutor,
     drop_times,
     fit_power_law,
@@ -18,7 +18,7 @@ from jam_env.analysis import (
     sawtooth_period,
     tail_exponent,
 )
-from jam_env.analysis.powerlaw_fit import exponential_xmin, log_binned_pdf, sizes_from_histogram
+from jam_env.paper.analysis.powerlaw_fit import exponential_xmin, log_binned_pdf, sizes_from_histogram
 
 
 def sawtooth(period: int, n_periods: int, slope: float = 2.0, base: float = 10.0) -> np.ndarray:
@@ -135,7 +135,7 @@ def test_executors_keep_task_order():
 
 def test_dask_executor_on_local_cluster():
     distributed = pytest.importorskip("distributed")
-    from jam_env.analysis import DaskExecutor
+    from jam_env.paper.analysis import DaskExecutor
 
     cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                                        dashboard_address=None)

@@ -102,7 +102,7 @@ def test_longdouble_and_integer_actions_are_cast_to_float64():
 def test_action_layouts_give_one_trajectory_and_one_compiled_kernel():
     """Read-only, strided and float32 action arrays step like a plain float64 array, and none
     makes numba compile another kernel (it specialises on layout and on read-only arrays)."""
-    from jam_env import batch
+    from jam_env.engine import batch
 
     def run(make_actions):
         venv = JamDragVectorEnv(4, parallel=False, **SHORT)

@@ -1,4 +1,4 @@
-"""``jam_env/batch.py``: the packed rows, the decision plan and the control mapping."""
+"""``jam_env/engine/batch.py``: the packed rows, the decision plan and the control mapping."""
 
 from __future__ import annotations
 
@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 import jam_env  # noqa: F401  (registers the environments)
-from jam_env import batch
-from jam_env.physics import fast
-from jam_env.physics.simulator import Simulator
+from jam_env.engine import batch, fast
+from jam_env.engine.simulator import Simulator
 from jam_env.task import TaskConfig
 
 

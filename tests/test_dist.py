@@ -47,7 +47,7 @@ sync = gym.make_vec("JamDrag-v0", num_envs=2, vectorization_mode="sync",
 sync.reset(seed=0)
 sync.step(sync.action_space.sample())
 try:
-    import jam_env.reproduce
+    import jam_env.paper.reproduce
     extra_message = None
 except ImportError as err:
     extra_message = str(err)
@@ -97,7 +97,7 @@ def test_wheel_has_only_the_jam_env_package(wheel):
     top = {name.split("/")[0] for name in names}
     dist_info = next(t for t in top if t.endswith(".dist-info"))
     assert top == {"jam_env", dist_info}, top
-    assert "jam_env/physics/fast.py" in names and "jam_env/_cache.py" in names
+    assert "jam_env/engine/fast.py" in names and "jam_env/_cache.py" in names
     assert not [n for n in names if n.endswith((".nbi", ".nbc", ".pyc"))]
     meta = email.message_from_bytes(zipfile.ZipFile(wheel).read(f"{dist_info}/METADATA"))
     requires = meta.get_all("Requires-Dist")
@@ -113,7 +113,8 @@ def test_core_install_runs_the_env(wheel, tmp_path):
     python, out = fresh_venv(tmp_path, wheel)
     assert "site-packages" in out["file"]
     assert not any(out["importable"].values()), out["importable"]
-    assert out["extra_message"].startswith("jam_env.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
+    assert out["extra_message"].startswith(
+        "jam_env.paper.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
     assert list((tmp_path / "kernel-cache").rglob("*.nbi"))
     site = Path(out["file"]).parents[1]
     subprocess.run([str(python), "-m", "pip", "uninstall", "--quiet", "-y", "jam_env"], check=True, timeout=120)

@@ -146,7 +146,7 @@ def test_subproc_vec_env_runs():
 def test_sb3_adapter_autoresets_like_sb3():
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from jam_env.sb3 import JamDragSB3VecEnv
+    from jam_env.task.sb3 import JamDragSB3VecEnv
 
     venv = VecNormalize(VecMonitor(JamDragSB3VecEnv(3, max_episode_steps=5, seed=0, **SHORT)))
     obs = venv.reset()

@@ -45,9 +45,9 @@ def message(fn):
     raise AssertionError(f"{{fn}} did not fail")
 
 import importlib
-print("reproduce:", message(lambda: importlib.import_module("jam_env.reproduce")))
-print("analysis:", message(lambda: importlib.import_module("jam_env.analysis")))
-print("sb3:", message(lambda: importlib.import_module("jam_env.sb3")))
+print("reproduce:", message(lambda: importlib.import_module("jam_env.paper.reproduce")))
+print("analysis:", message(lambda: importlib.import_module("jam_env.paper.analysis")))
+print("sb3:", message(lambda: importlib.import_module("jam_env.task.sb3")))
 print("human:", message(lambda: gym.make("JamDrag-v0", render_mode="human")))
 for name in {optional!r}:
     assert sys.modules[name] is None, name
@@ -61,9 +61,10 @@ def test_env_runs_with_optional_dependencies_blocked():
     assert run.returncode == 0, run.stderr
     lines = dict(line.split(": ", 1) for line in run.stdout.splitlines() if ": " in line)
     assert run.stdout.rstrip().endswith("OK")
-    assert lines["reproduce"].startswith("jam_env.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
-    assert "jam_env.analysis needs the 'paper' extra" in lines["analysis"]
-    assert "jam_env.sb3 needs the 'train' extra: pip install 'jam_env[train]'" in lines["sb3"]
+    assert lines["reproduce"].startswith(
+        "jam_env.paper.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
+    assert "jam_env.paper.analysis needs the 'paper' extra" in lines["analysis"]
+    assert "jam_env.task.sb3 needs the 'train' extra: pip install 'jam_env[train]'" in lines["sb3"]
     assert "render_mode='human' needs the 'render' extra: pip install 'jam_env[render]'" in lines["human"]
 
 

@@ -27,8 +27,8 @@ warnings.simplefilter("always")
 with warnings.catch_warnings(record=True) as caught:
     import numpy as np
     import jam_env
-    from jam_env.physics import fast
-    from jam_env.physics.rng import counter_uniform_py, seed_key_py
+    from jam_env.engine import fast
+    from jam_env.engine.rng import counter_uniform_py, seed_key_py
 n = 6
 R, theta, P = np.zeros(n), np.zeros(n), np.zeros(n)
 rcount, fstate, istate = np.zeros(n, np.int64), np.zeros(4), np.zeros(3, np.int64)
@@ -58,7 +58,7 @@ def probe(tree: Path, env: dict[str, str], user: list[str] | None = None) -> dic
 
 
 def test_changed_helper_module_recompiles_kernels(tmp_path):
-    """Editing only ``physics/rng.py`` must change what the (cached) ``fast.py`` kernels compute."""
+    """Editing only ``engine/rng.py`` must change what the (cached) ``fast.py`` kernels compute."""
     tree = copy_package(tmp_path / "tree")
     env = {"JAM_ENV_CACHE_DIR": str(tmp_path / "cache"), "HOME": str(tmp_path)}
     first = probe(tree, env)
@@ -66,7 +66,7 @@ def test_changed_helper_module_recompiles_kernels(tmp_path):
     again = probe(tree, env)
     assert again["theta"] == first["theta"] and again["cache_hits"] > 0, "the cache is not used at all"
 
-    rng = tree / "jam_env" / "physics" / "rng.py"
+    rng = tree / "jam_env" / "engine" / "rng.py"
     text = rng.read_text()
     assert "MIX1_INT = 0xBF58476D1CE4E5B9" in text
     rng.write_text(text.replace("MIX1_INT = 0xBF58476D1CE4E5B9", "MIX1_INT = 0xBF58476D1CE4E5BB"))

@@ -13,8 +13,8 @@ import pytest
 from scenes import SHORT
 
 import jam_env
-from jam_env import batch
-from jam_env.kernel_choice import AdaptiveKernel, check_parallel
+from jam_env.engine import batch
+from jam_env.task.kernel_choice import AdaptiveKernel, check_parallel
 
 
 def trace(venv, steps=40, seed=3):
@@ -140,8 +140,8 @@ def test_import_does_not_load_heavy_or_optional_modules():
     code = ("import sys, json, jam_env; "
             "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in "
             "('torch', 'stable_baselines3', 'matplotlib', 'pandas', 'ray', 'dask', 'powerlaw') "
-            "or m in ('jam_env.vector', 'jam_env.sb3', 'jam_env.render', 'jam_env.analysis', "
-            "'jam_env.reproduce', 'jam_env.cli'))))")
+            "or m in ('jam_env.task.vector', 'jam_env.task.sb3', 'jam_env.task.render', 'jam_env.paper.analysis', "
+            "'jam_env.paper.reproduce', 'jam_env.cli'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
 
@@ -157,7 +157,7 @@ FORK_SCRIPT = r"""
 import os, pickle, sys, warnings
 import numpy as np
 import jam_env
-from jam_env import kernel_choice
+from jam_env.task import kernel_choice
 
 kw = dict(history_length=8, params={"H": 40})
 threaded = jam_env.JamDragVectorEnv(20, parallel=True, **kw)
@@ -179,8 +179,9 @@ if pid == 0:  # the child continues both envs (threads here would terminate it u
     warned = any(issubclass(w.category, RuntimeWarning) and "forked" in str(w.message) for w in caught)
     with os.fdopen(write, "wb") as pipe:
         pipe.write(pickle.dumps(np.stack(rows)))
-    print("child", "warned" if warned else "silent", "fresh-serial" if fresh._kernel is jam_env.batch.batch_step_serial
-          else "fresh-other", kernel_choice.threads_allowed(), flush=True)
+    serial = fresh._kernel is jam_env.engine.batch.batch_step_serial
+    print("child", "warned" if warned else "silent", "fresh-serial" if serial else "fresh-other",
+          kernel_choice.threads_allowed(), flush=True)
     os._exit(0)
 os.close(write)
 with os.fdopen(read, "rb") as pipe:

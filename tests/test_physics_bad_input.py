@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from jam_env import ENGINES, DragParams, Simulator, simulate
-from jam_env.physics.params import MAX_SPRINGS
-from jam_env.physics.simulator import STATE_VERSION
+from jam_env.engine.params import MAX_SPRINGS
+from jam_env.engine.simulator import STATE_VERSION
 
 NAN, INF = float("nan"), float("inf")
 FLOAT_FIELDS = ("f0", "g0", "g1", "K", "k0", "v", "dt")

@@ -131,7 +131,7 @@ def test_pickle_payload_is_the_plain_versioned_state():
     check(state)
     # Only the class, numpy's array rebuilder and builtins are referenced by the pickle.
     payload = pickle.dumps(sim)
-    assert b"_FastEngine" not in payload and b"jam_env.physics.fast" not in payload
+    assert b"_FastEngine" not in payload and b"jam_env.engine.fast" not in payload
 
 
 @settings(max_examples=25, deadline=None)

@@ -180,8 +180,8 @@ def test_killed_worker_and_failed_run_then_restart_repeats_nothing(cluster, tmp_
 
 
 def test_reproduce_with_ray_executor_equals_serial(cluster, tmp_path):
-    from jam_env.analysis.executors import SerialExecutor
-    from jam_env.reproduce import reproduce
+    from jam_env.paper.analysis.executors import SerialExecutor
+    from jam_env.paper.reproduce import reproduce
 
     ray_out, serial_out = tmp_path / "ray", tmp_path / "serial"
     run = subprocess.run([sys.executable, "-m", "jam_env", "reproduce", "--quick", "--no-figures", "--executor", "ray",

@@ -1,12 +1,13 @@
-"""``jam_env/render.py``: headless frames and the text line."""
+"""``jam_env/task/render.py``: headless frames and the text line."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from jam_env import batch, render
-from jam_env.env import JamDragEnv
-from jam_env.physics.kernels_common import STAT_AVALANCHES, STAT_RESETS, STAT_SLIP_MAX, STAT_SPANNING
+from jam_env.engine import batch
+from jam_env.engine.kernels_common import STAT_AVALANCHES, STAT_RESETS, STAT_SLIP_MAX, STAT_SPANNING
+from jam_env.task import render
+from jam_env.task.env import JamDragEnv
 
 
 def test_rgb_frame_shape_and_trace_length():

@@ -12,8 +12,8 @@ import math
 
 import pytest
 
-from jam_env.analysis.executors import ProcessExecutor
-from jam_env.reproduce import CLAIMS, reproduce
+from jam_env.paper.analysis.executors import ProcessExecutor
+from jam_env.paper.reproduce import CLAIMS, reproduce
 
 REQUIRED_KEYS = ("mean_force_slope", "period_slope", "psd_tail_exponent", "psd_peak_times_period", "tau",
                  "soft_loglik_ratio_powerlaw_vs_exponential", "critical_nucleation_depth_histogram",

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from replay import engine_seed, replay_decision, simulator_at
 
-from jam_env.env import JamDragEnv
 from jam_env.task import REWARD_TERMS
+from jam_env.task.env import JamDragEnv
 
 
 def expected_terms(config, sim, K, v, n_sub):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from jam_env.physics.rng import (
+from jam_env.engine.rng import (
     counter_uniform,
     counter_uniform_array,
     counter_uniform_py,

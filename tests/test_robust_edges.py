@@ -29,18 +29,18 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from jam_env import DragParams, Simulator
-from jam_env import batch as batch_mod
-from jam_env.env import JamDragEnv
-from jam_env.physics.params import SCALE_RANGE
-from jam_env.physics.simulator import work_per_step
-from jam_env.task import (
+from jam_env.engine import batch as batch_mod
+from jam_env.engine.params import SCALE_RANGE
+from jam_env.engine.simulator import work_per_step
+from jam_env.task.config import (
     MAX_RESETS_PER_DECISION,
     MAX_RESETS_PER_RESET,
     TaskConfig,
     control_bounds,
     estimated_resets,
 )
-from jam_env.vector import JamDragVectorEnv
+from jam_env.task.env import JamDragEnv
+from jam_env.task.vector import JamDragVectorEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Generous wall-clock bound per example (each is sized to take well under a second).
@@ -189,7 +189,7 @@ def test_sigint_during_a_long_advance_lands_fast_and_leaves_a_valid_state(engine
 _ENV_INTERRUPT_SCRIPT = textwrap.dedent("""
     import pickle, sys
     import numpy as np
-    from jam_env.env import JamDragEnv
+    from jam_env.task.env import JamDragEnv
     # about the most expensive decision the task accepts at this scene: ~1e7 resets (< 1 s)
     env = JamDragEnv(decision_time=2e5, max_compression_per_step=1e-2)
     env.reset(seed=0)
@@ -219,7 +219,7 @@ def test_sigint_during_env_steps_lands_fast_and_leaves_a_valid_state(tmp_path):
 
 def test_splitting_advance_into_calls_keeps_records_and_forces_exact(monkeypatch):
     """Many compiled calls per advance (a tiny work budget) give the same trajectory bit for bit."""
-    import jam_env.physics.simulator as simulator
+    import jam_env.engine.simulator as simulator
 
     params = DragParams(H=50)
     whole = Simulator(params, seed=4).advance(30000, force_every=7)

@@ -9,7 +9,7 @@ from scenes import SHORT
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import jam_env  # noqa: F401  (registers JamDrag-v0)
-from jam_env.sb3 import JamDragSB3VecEnv
+from jam_env.task.sb3 import JamDragSB3VecEnv
 
 N_ENVS = 3
 MAX_STEPS = 5

@@ -1,15 +1,15 @@
-"""``jam_env/task.py``: the config vector the kernels read and the derived task settings."""
+"""``jam_env/task/config.py``: the config vector the kernels read and the derived task settings."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from jam_env import task
-from jam_env.physics import fast
-from jam_env.physics.failure_queue import bucket_count, queue_parameters
-from jam_env.physics.simulator import Simulator
+from jam_env.engine import fast
+from jam_env.engine.failure_queue import bucket_count, queue_parameters
+from jam_env.engine.simulator import Simulator
 from jam_env.task import CONTROLS, TaskConfig
+from jam_env.task import config as task
 
 
 def test_config_vector_slots_are_distinct_and_filled():

@@ -58,7 +58,7 @@ def test_zoo_hyperparams_build_a_ppo_model():
 import yaml
 import torch
 from stable_baselines3 import PPO
-from jam_env.sb3 import JamDragSB3VecEnv
+from jam_env.task.sb3 import JamDragSB3VecEnv
 
 torch.set_num_threads(1)
 hp = yaml.safe_load(open("agents/hyperparams/ppo.yml"))["JamDrag-v0"]

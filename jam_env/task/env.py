@@ -10,11 +10,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from . import batch
-from ._extras import require
-from .errors import InvalidArgumentError
-from .physics.rng import seed_key
-from .task import REWARD_TERMS, TaskConfig
+from .._extras import require
+from ..engine import batch
+from ..engine.rng import seed_key
+from ..errors import InvalidArgumentError
+from .config import REWARD_TERMS, TaskConfig
 
 RENDER_MODES = ("human", "rgb_array", "ansi")
 ENV_STATE_FORMAT = "jam_env.JamDragEnv"
@@ -120,7 +120,7 @@ class JamDragEnv(gym.Env):
     once per decision of ``decision_time`` time units (default 2: a sawtooth
     cycle spans about 200 decisions at ``K = 1``, 20 at the neutral ``K = 10``
     and 2 at ``K = 100``).  The physics is exact (event-driven engine, see
-    ``jam_env.physics.fast``); each decision is resolved into sub-steps with
+    ``jam_env.engine.fast``); each decision is resolved into sub-steps with
     compression ``dU <= max_compression_per_step``.
 
     A change of ``K`` or ``v`` applies from the next sub-step and keeps the
@@ -189,7 +189,7 @@ class JamDragEnv(gym.Env):
     ``stop_displacement`` (the stop's move caused by this decision's ``K``, cells),
     ``stop_position`` (from home, cells), and the decision's engine statistics
     ``avalanche_<stat>`` (counts, sizes, slips; see
-    ``jam_env.physics.kernels_common.STAT_NAMES``).
+    ``jam_env.engine.kernels_common.STAT_NAMES``).
 
     ## Starting State
 

@@ -32,16 +32,16 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from ._extras import require
+from .._extras import require
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 except ImportError:
-    require("train", "jam_env.sb3", ("stable_baselines3",))
+    require("train", "jam_env.task.sb3", ("stable_baselines3",))
     raise
 
+from ..errors import InvalidArgumentError, unexpected_keyword
 from .env import RESET_INFO_KEYS, check_options
-from .errors import InvalidArgumentError, unexpected_keyword
 from .vector import JamDragVectorEnv
 
 #: Attributes with one value per sub-environment: ``name -> (vector env, index) -> value``.
@@ -74,7 +74,7 @@ class JamDragSB3VecEnv(VecEnv):
             raise InvalidArgumentError("JamDragSB3VecEnv() got an unexpected keyword argument 'autoreset_mode' "
                                        "(SB3 uses same-step autoreset)")
         if max_episode_steps is None:
-            from . import MAX_EPISODE_STEPS
+            from .. import MAX_EPISODE_STEPS
 
             max_episode_steps = MAX_EPISODE_STEPS
         self.venv = JamDragVectorEnv(num_envs, max_episode_steps=max_episode_steps,

@@ -6,11 +6,11 @@ Every sub-environment's fast-engine state lives in one row of two packed arrays:
   offsets ``float_row_layout``);
 * ``ibuf[e] = [istate (3) | rcount (N) | failed (N) | links (N) | heap index (N or 0) | queue (2) | buckets (nb)]``
   (int64, offsets ``int_row_layout``), where the heap parts are used only for concentrated
-  thresholds and the bucket parts otherwise (``physics/failure_queue.py``).
+  thresholds and the bucket parts otherwise (``engine/failure_queue.py``).
 
 One decision (``env_decision``) maps the action to ``(K, v)``, picks the number
 of sub-steps that resolves the loading, runs the event-driven engine
-(``physics.fast.fast_run``) and turns its statistics into the observation and
+(``engine.fast.fast_run``) and turns its statistics into the observation and
 the reward terms.  The single environment is a batch of one, so ``make`` and
 ``make_vec`` produce the same trajectories bit for bit.
 """
@@ -24,25 +24,7 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
-from .physics import fast
-from .physics.failure_queue import Q_LEN
-from .physics.jit import INLINE_KERNEL, KERNEL
-from .physics.kernels_common import (
-    STAT_FORCE_DROP_SUM,
-    STAT_FORCE_MAX,
-    STAT_FORCE_SUM,
-    STAT_NAMES,
-    STAT_SIZE_SQ_SUM,
-    STAT_SLIP_SQ_SUM,
-    STAT_SLIP_SUM,
-    STAT_SLIP_WORK,
-    STAT_SPANNING,
-    STAT_STEPS,
-    STATS_LEN,
-    loading_compression,
-)
-from .physics.params import check_memory
-from .task import (
+from ..task.config import (
     C_BUCKETS,
     C_BURN_IN,
     C_CONTROL,
@@ -80,6 +62,24 @@ from .task import (
     CONTROL_STIFFNESS,
     CONTROL_VELOCITY,
 )
+from . import fast
+from .failure_queue import Q_LEN
+from .jit import INLINE_KERNEL, KERNEL
+from .kernels_common import (
+    STAT_FORCE_DROP_SUM,
+    STAT_FORCE_MAX,
+    STAT_FORCE_SUM,
+    STAT_NAMES,
+    STAT_SIZE_SQ_SUM,
+    STAT_SLIP_SQ_SUM,
+    STAT_SLIP_SUM,
+    STAT_SLIP_WORK,
+    STAT_SPANNING,
+    STAT_STEPS,
+    STATS_LEN,
+    loading_compression,
+)
+from .params import check_memory
 
 # Per-env outputs besides obs and reward: the decision's controls and sub-steps, what it
 # moved (relative advance, drag work, the stop), followed by the engine's statistics (``STAT_*``).
@@ -464,8 +464,8 @@ class DragBatch:
     @classmethod
     def from_state(cls, state: Any, *, validate_physics: bool = True) -> DragBatch:
         """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
-        from .physics.simulator import validate_fast_state
-        from .task import TaskConfig
+        from ..task.config import TaskConfig
+        from .simulator import validate_fast_state
 
         check_state_header(state, BATCH_STATE_FORMAT, BATCH_STATE_VERSION)
         num_envs = state.get("num_envs")

@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from .errors import reject_unknown_kwargs
-from .physics.failure_queue import queue_parameters
-from .physics.fast import rebase_point
-from .physics.kernels_common import loading_compression
-from .physics.params import DragParams, check_scale
-from .validation import check_int, check_range, check_real
+from ..engine.failure_queue import queue_parameters
+from ..engine.fast import rebase_point
+from ..engine.kernels_common import loading_compression
+from ..engine.params import DragParams, check_scale
+from ..errors import reject_unknown_kwargs
+from ..validation import check_int, check_range, check_real
 
 CONTROLS = ("stiffness", "velocity", "both")
 #: Codes of the controls in the config vector (``C_CONTROL``): their index in ``CONTROLS``.
@@ -210,7 +210,7 @@ class TaskConfig:
         c[C_EXACT] = float(p.exact)
         c[C_N_SPRINGS] = p.n_springs
         c[C_BURN_IN] = self.burn_in
-        # The engine's failure queue (physics/failure_queue.py).
+        # The engine's failure queue (engine/failure_queue.py).
         buckets, c[C_N_BUCKETS], c[C_INV_W] = queue_parameters(p.theta_low, p.theta_span, p.n_springs)
         c[C_BUCKETS] = float(buckets)
         return c

@@ -163,7 +163,7 @@ class RayExecutor:
 
     def __init__(self, address: str | None = None, workers: int | None = None, progress: bool = True,
                  max_retries: int = 3) -> None:
-        from .._ray import connect
+        from ..._ray import connect
 
         self._own = connect(address, num_cpus=workers)
         self.progress = progress

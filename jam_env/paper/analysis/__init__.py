@@ -12,7 +12,7 @@ Submodules:
 Needs the ``paper`` extra (scipy, powerlaw, tqdm): ``pip install 'jam_env[paper]'``.
 """
 
-from .._extras import require
+from ..._extras import require
 
 try:
     from .executors import DaskExecutor, ProcessExecutor, SerialExecutor, make_executor
@@ -30,7 +30,7 @@ try:
     from .powerlaw_fit import PowerLawFit, fit_power_law, likelihood_ratio_profile, log_binned_pdf
     from .spectrum import peak_frequency, power_spectrum, tail_exponent
 except ImportError:
-    require("paper", "jam_env.analysis", ("scipy", "powerlaw", "tqdm"))  # names the missing extra
+    require("paper", "jam_env.paper.analysis", ("scipy", "powerlaw", "tqdm"))  # names the missing extra
     raise
 
 __all__ = [

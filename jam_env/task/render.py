@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import batch
-from .physics.kernels_common import STAT_AVALANCHES, STAT_RESETS, STAT_SLIP_MAX, STAT_SPANNING
+from ..engine import batch
+from ..engine.kernels_common import STAT_AVALANCHES, STAT_RESETS, STAT_SLIP_MAX, STAT_SPANNING
 
 WIDTH, HEIGHT = 480, 320
 TRACE_HEIGHT = 200

@@ -1,8 +1,8 @@
 """Reproduce Kahng et al. (2001), Figs. 2a-e and 3a-b, and check every claim in docs/model.md.
 
 ``python -m jam_env reproduce [--out DIR] [--quick] [--workers N]`` runs the
-simulations in parallel (``jam_env.analysis.executors``), fits them
-(``jam_env.analysis``), saves one PNG per figure, writes ``DIR/results.json``
+simulations in parallel (``jam_env.paper.analysis.executors``), fits them
+(``jam_env.paper.analysis``), saves one PNG per figure, writes ``DIR/results.json``
 and prints one row per claim: the paper's value, ours with its standard
 error, the tolerance and pass/fail.
 
@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from ._extras import require
-from .physics import DragParams, Simulator
+from .._extras import require
+from ..engine import DragParams, Simulator
 
 try:
     from .analysis import executors as ex
@@ -48,7 +48,7 @@ try:
     )
     from .analysis.spectrum import peak_frequency, power_spectrum, tail_exponent
 except ImportError:
-    require("paper", "jam_env.reproduce")  # names the extra if one of its modules is missing
+    require("paper", "jam_env.paper.reproduce")  # names the extra if one of its modules is missing
     raise
 
 #: Fig. 3a parameter sets: the paper's base scene and one change at a time.

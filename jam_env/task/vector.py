@@ -11,9 +11,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from . import batch
+from ..engine import batch
+from ..engine.rng import seed_key
+from ..errors import InvalidArgumentError
+from ..validation import check_int as _check_int
+from .config import REWARD_TERMS, TaskConfig
 from .env import RESET_INFO_KEYS, check_action, check_options, check_seed, make_spaces, restore_generator
-from .errors import InvalidArgumentError
 from .kernel_choice import (
     MIN_PARALLEL_ENVS,
     AdaptiveKernel,
@@ -22,9 +25,6 @@ from .kernel_choice import (
     threads_allowed,
     usable_threads,
 )
-from .physics.rng import seed_key
-from .task import REWARD_TERMS, TaskConfig
-from .validation import check_int as _check_int
 
 MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
 #: Keyword arguments of the vector env that are not task settings (``TaskConfig``).
