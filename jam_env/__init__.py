@@ -11,6 +11,7 @@ from ._version import __version__ as __version__
 from .engine import AVALANCHE_DTYPE, ENGINES, DragParams, RunResult, Simulator, simulate
 from .errors import InvalidArgumentError
 from .task import CONTROLS, REWARD_TERMS, SCENES, TaskConfig
+from .task.common import reward_terms
 from .task.env import JamDragEnv
 
 _compat.install()  # the 0.2 module paths (jam_env.physics, jam_env.env, ...) with a DeprecationWarning
@@ -23,14 +24,23 @@ _LAZY = {"JamDragVectorEnv": "task.vector"}
 #: and 50 at the neutral K = 10.
 MAX_EPISODE_STEPS = 1000
 
-#: Registered task ids and their keyword arguments (``docs/agents.md`` has the measurements
-#: behind each).  ``JamDrag-v0`` is the default task: the stop is held within a stroke and
-#: progress, drag and slips are counted per unit of the medium's advance relative to the
-#: cylinder.  ``JamDragFreeStop-v0`` keeps the first release's semantics: the stop may
-#: travel without limit, progress counts the medium's own advance and the drag is
-#: time-averaged, so a controller can lower it by letting the cylinder ride along.
+#: Registered task ids and their keyword arguments (``JamDragEnv``'s own defaults are the fixed
+#: scene with the stop in its stroke; ``docs/agents.md`` has the measurements behind each id).
+#:
+#: * ``JamDrag-v0``, the default task: every episode draws the grains' stiffness ``k0`` from a
+#:   log-uniform prior over two decades, hidden from the agent; the holder is an impedance-controlled
+#:   actuator (a virtual anchor, so every ``K`` of the range is reachable at once) whose cylinder must
+#:   stay within a workspace of 12 cells; large avalanches cost by their slip (weight 1e4); the force
+#:   sensor has noise.  The best ``K`` differs by 18x between media, so the agent must probe and read
+#:   the force history.
+#: * ``JamDragStroke-v0``: the paper's medium (the second release's default): the stop may move at
+#:   most 50 cells, everything counted per unit of relative advance.
+#: * ``JamDragFreeStop-v0``: the first release's task: a free stop, progress counts the medium's own
+#:   advance and the drag is time-averaged, so a controller can lower it by letting the cylinder ride.
 TASK_IDS: dict[str, dict] = {
-    "JamDrag-v0": {},
+    "JamDrag-v0": {"medium_prior": {"k0": (0.1, 10.0)}, "K_range": (100.0, 1e4), "stop_stroke": None,
+                   "workspace": 12.0, "reward_weights": {"slip": 1e4}, "sensor_noise": 0.01, "start_action": -1.0},
+    "JamDragStroke-v0": {},
     "JamDragFreeStop-v0": {"stop_stroke": None, "progress": "medium",
                            "reward_weights": {"force": 1.0, "work": 0.0}},
 }
@@ -48,7 +58,7 @@ for _task_id, _kwargs in TASK_IDS.items():
 __all__ = [
     "AVALANCHE_DTYPE", "CONTROLS", "ENGINES", "MAX_EPISODE_STEPS", "REWARD_TERMS", "SCENES", "TASK_IDS",
     "DragParams", "InvalidArgumentError", "JamDragEnv", "JamDragVectorEnv", "RunResult", "Simulator", "TaskConfig",
-    "simulate",
+    "reward_terms", "simulate",
 ]
 
 

@@ -1,6 +1,8 @@
-"""Argument validators shared by the package: each returns the value or raises ``ValueError``.
+"""Argument validators shared by the package: each returns the value or raises ``InvalidArgumentError``.
 
-The messages name the argument and the allowed range; tests match them.
+``InvalidArgumentError`` is both a ``ValueError`` and a ``TypeError`` (``errors.py``), so a wrong type
+and a value out of range are caught by either clause.  The messages name the argument and the
+allowed range; tests match them.
 """
 
 from __future__ import annotations
@@ -9,18 +11,20 @@ import math
 import numbers
 from typing import Any
 
+from .errors import InvalidArgumentError
+
 
 def check_real(name: str, value: Any, low: float, high: float, *, low_open: bool) -> float:
     """Return ``value`` as float, or raise ``ValueError`` naming ``name`` and the range."""
     bracket = "(" if low_open else "["
     allowed = f"{name} must be a finite real number in {bracket}{low:g}, {high:g}]"
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{allowed}; got {value!r} of type {type(value).__name__}")
+        raise InvalidArgumentError(f"{allowed}; got {value!r} of type {type(value).__name__}")
     value = float(value)
     if not math.isfinite(value):
-        raise ValueError(f"{allowed}; got {value!r}")
+        raise InvalidArgumentError(f"{allowed}; got {value!r}")
     if value < low or (low_open and value == low) or value > high:
-        raise ValueError(f"{allowed}; got {value!r}")
+        raise InvalidArgumentError(f"{allowed}; got {value!r}")
     return value
 
 
@@ -28,10 +32,10 @@ def check_int(name: str, value: Any, low: int, high: int) -> int:
     """Return ``value`` as int, or raise ``ValueError`` naming ``name`` and the range."""
     allowed = f"{name} must be an integer in [{low}, {high}]"
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{allowed}; got {value!r} of type {type(value).__name__}")
+        raise InvalidArgumentError(f"{allowed}; got {value!r} of type {type(value).__name__}")
     value = int(value)
     if not low <= value <= high:
-        raise ValueError(f"{allowed}; got {value!r}")
+        raise InvalidArgumentError(f"{allowed}; got {value!r}")
     return value
 
 
@@ -39,9 +43,9 @@ def check_range(name: str, value: Any, low: float, high: float, *, open_low: boo
     """Return a pair ``(lo, hi)`` of reals in the range with ``lo <= hi``, or raise ``ValueError``."""
     if (not isinstance(value, (tuple, list)) or len(value) != 2
             or not all(isinstance(x, numbers.Real) and not isinstance(x, bool) for x in value)):
-        raise ValueError(f"{name} must be a pair (low, high) of real numbers; got {value!r}")
+        raise InvalidArgumentError(f"{name} must be a pair (low, high) of real numbers; got {value!r}")
     lo = check_real(f"{name}[0]", value[0], low, high, low_open=open_low)
     hi = check_real(f"{name}[1]", value[1], low, high, low_open=open_low)
     if not lo <= hi:
-        raise ValueError(f"{name} must satisfy low <= high; got {value!r}")
+        raise InvalidArgumentError(f"{name} must satisfy low <= high; got {value!r}")
     return (lo, hi)

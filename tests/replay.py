@@ -23,7 +23,7 @@ def engine_seed(reset_seed: int) -> int:
 def simulator_at(env, seed: int) -> Simulator:
     """A fast-engine ``Simulator`` holding the (single) env's current engine state."""
     b = env._batch
-    p = b.config.params
+    p = b.medium(0)  # the episode's medium (the scene itself without a prior)
     arrays = {name: part.copy() for name, part in b.engine_state(0).items()}
     state = {"format": STATE_FORMAT, "version": STATE_VERSION, "engine": "fast", "seed": seed,
              "params": p.as_dict(), "controls": {"K": p.K, "v": p.v, "dt": p.dt}, "arrays": arrays}

@@ -12,6 +12,7 @@ from scenes import SHORT
 
 import jam_env
 from jam_env import InvalidArgumentError, JamDragEnv, JamDragVectorEnv, TaskConfig
+from jam_env.engine.observation import obs_dim
 
 
 def time_limit(env) -> TimeLimit:
@@ -170,7 +171,14 @@ def test_corrupt_generator_state_is_a_value_error():
 @pytest.mark.parametrize(("corrupt", "fragment"), [
     (lambda s: s["batch"]["arrays"]["hist"].__setitem__((0, 2), np.nan), r"\['hist'\] must be finite"),
     (lambda s: s["batch"]["arrays"]["obs"].__setitem__((0, 0), np.inf), r"\['obs'\] must be finite"),
-    (lambda s: s["batch"]["arrays"]["out"].__setitem__((0, 0), np.nan), r"\['out'\] must not hold NaN"),
+    (lambda s: s["batch"]["arrays"]["out"]["force"].__setitem__(0, np.nan), r"\['out'\], sub-environment 0: force "
+                                                                                  r"must be finite"),
+    (lambda s: s["batch"]["arrays"]["out"]["K"].__setitem__(0, -5.0), r"sub-environment 0: K must lie in \[1, 100\]"),
+    (lambda s: s["batch"]["arrays"]["out"]["K"].__setitem__(0, np.inf), r"sub-environment 0: K must be finite"),
+    (lambda s: s["batch"]["arrays"]["out"]["stop_position"].__setitem__(0, 1e6), r"stop_position must lie within"),
+    (lambda s: s["batch"]["arrays"]["out"]["stats"].__setitem__((0, 2), np.nan), r"the statistics \['slip_sum'\]"),
+    (lambda s: s["batch"]["arrays"]["medium_values"].__setitem__((0, 0), 2.0), r"medium_values'\], sub-environment 0: "
+                                                                               r"medium k0=2.0 lies outside"),
     (lambda s: s["batch"]["arrays"]["ibuf"].__setitem__((0, 0), np.iinfo(np.int64).max), "step counters"),
     (lambda s: s["batch"]["arrays"]["ibuf"].__setitem__((0, 2), np.iinfo(np.int64).max), "step counters"),
 ])
@@ -209,7 +217,7 @@ def test_set_state_refuses_another_configuration_and_from_state_takes_it():
             env.unwrapped.set_state(state)
     after = env.unwrapped.get_state()
     np.testing.assert_array_equal(after["batch"]["arrays"]["fbuf"], before["batch"]["arrays"]["fbuf"])
-    assert env.observation_space.shape == (SHORT["history_length"] + 4,) and env.action_space.shape == (1,)
+    assert env.observation_space.shape == (obs_dim(SHORT["history_length"]),) and env.action_space.shape == (1,)
     rebuilt = JamDragEnv.from_state(other.get_state())
     assert rebuilt.action_space.shape == (2,) and rebuilt.config == other.config
 

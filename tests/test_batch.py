@@ -1,4 +1,4 @@
-"""``jam_env/engine/batch.py``: the packed rows, the decision plan and the control mapping."""
+"""``jam_env/engine``: the packed rows, the decision plan, the control mapping and the holder."""
 
 from __future__ import annotations
 
@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import jam_env  # noqa: F401  (registers the environments)
-from jam_env.engine import batch, fast
+from jam_env.engine import decision, fast, rows
+from jam_env.engine.batch import DragBatch
+from jam_env.engine.medium import medium_record
 from jam_env.engine.simulator import Simulator
 from jam_env.task import TaskConfig
 
@@ -17,22 +19,22 @@ from jam_env.task import TaskConfig
 @pytest.mark.parametrize("params", [None, {"g0": 0.7, "g1": 0.7}])  # bucket queue, heap queue
 def test_row_layouts_are_contiguous_and_size_the_batch_rows(params):
     config = TaskConfig.from_kwargs(params=params)
-    cfg = config.config_vector()
     n = config.params.n_springs
-    f_row, i_row = batch.row_layouts(cfg, n)
+    med = medium_record(config.params)[0]
+    f_row, i_row = rows.row_layouts(med)
     assert f_row.fstate == 0 and i_row.istate == 0
     assert f_row.R - f_row.fstate == fast.FSTATE_LEN and i_row.rcount - i_row.istate == fast.ISTATE_LEN
     assert list(f_row) == sorted(f_row) and list(i_row) == sorted(i_row)
-    b = batch.DragBatch(config, 2)
+    b = DragBatch(config, 2)
     assert (b.fbuf.shape, b.ibuf.shape) == ((2, f_row.end), (2, i_row.end))
     assert (b.float_layout, b.int_layout) == (f_row, i_row)
     heap = i_row.queue - i_row.heap_index
-    assert heap == f_row.end - f_row.heap_keys == (0 if cfg[batch.C_BUCKETS] else n)
+    assert heap == f_row.end - f_row.heap_keys == (0 if med["buckets"] else n)
 
 
 def test_engine_state_views_hold_what_a_simulator_would():
     """After a reset, the row parts are a valid fast-engine state (``validate_fast_state`` passes)."""
-    env = gym.make("JamDrag-v0").unwrapped
+    env = gym.make("JamDragStroke-v0").unwrapped
     env.reset(seed=5)
     b = env._batch
     parts = b.engine_state(0)
@@ -50,34 +52,56 @@ def test_engine_state_views_hold_what_a_simulator_would():
 @pytest.mark.parametrize("exact", [True, False])
 def test_plan_decision_keeps_the_step_bound_and_uses_the_loading_formula(exact):
     config = TaskConfig.from_kwargs(params={"exact": exact})
-    cfg = config.config_vector()
+    task = config.task_record()[0]
     p = config.params
+    med = medium_record(p)[0]
+    max_du = config.max_compression_for(p)
     for K, v in ((1.0, 0.5), (30.0, 1.0), (100.0, 2.0)):
-        n, dU = batch.plan_decision(cfg, K, v)
-        assert dU <= config.max_compression_per_step
+        n, dU = decision.plan_decision(task, med, max_du, K, v)
+        assert dU <= max_du
         assert n == max(1, math.ceil(Simulator(p.replace(K=K, v=v, dt=config.decision_time))
-                                     .compression_per_step / config.max_compression_per_step))
+                                     .compression_per_step / max_du))
         assert dU == p.compression_per_step(K, v, config.decision_time / n)
 
 
 def test_controls_from_action_maps_the_ends_of_the_ranges():
     config = TaskConfig.from_kwargs(control="both", K_range=(2.0, 50.0), v_range=(0.5, 1.5))
-    cfg = config.config_vector()
-    assert batch.controls_from_action(cfg, -1.0, -1.0) == pytest.approx((2.0, 0.5))
-    assert batch.controls_from_action(cfg, 1.0, 1.0) == pytest.approx((50.0, 1.5))
-    assert batch.controls_from_action(cfg, 0.0, 0.0) == pytest.approx((10.0, 1.0))
-    assert batch.controls_from_action(cfg, 7.0, -7.0) == pytest.approx((50.0, 0.5))  # clipped
+    task = config.task_record()[0]
+    assert decision.controls_from_action(task, -1.0, -1.0) == pytest.approx((2.0, 0.5))
+    assert decision.controls_from_action(task, 1.0, 1.0) == pytest.approx((50.0, 1.5))
+    assert decision.controls_from_action(task, 0.0, 0.0) == pytest.approx((10.0, 1.0))
+    assert decision.controls_from_action(task, 7.0, -7.0) == pytest.approx((50.0, 0.5))  # clipped
     for control in ("stiffness", "velocity"):
-        cfg = TaskConfig.from_kwargs(control=control).config_vector()
-        K, v = batch.controls_from_action(cfg, 1.0, -1.0)
+        task = TaskConfig.from_kwargs(control=control).task_record()[0]
+        K, v = decision.controls_from_action(task, 1.0, -1.0)
         p = TaskConfig.from_kwargs().params
         assert (K == p.K) == (control == "velocity") and (v == p.v) == (control == "stiffness")
 
 
 def test_limit_stop_travel_keeps_the_stop_in_its_stroke():
-    cfg = TaskConfig.from_kwargs(stop_stroke=10.0).config_vector()
+    task = TaskConfig.from_kwargs(stop_stroke=10.0).task_record()[0]
     force = 1000.0
-    K, moved = batch.limit_stop_travel(cfg, 1.0, 100.0, 0.0, force)  # softening moves the stop back
-    assert abs(moved) == pytest.approx(10.0) and K > 1.0
-    K, moved = batch.limit_stop_travel(cfg, 90.0, 100.0, 0.0, force)  # a small change passes as asked
-    assert K == 90.0 and moved == pytest.approx(force * (1 / 100.0 - 1 / 90.0))
+    K, moved, position = decision.limit_stop_travel(task, 1.0, 100.0, 0.0, force)  # softening moves the stop back
+    assert abs(moved) == pytest.approx(10.0) and K > 1.0 and position == -10.0
+    K, moved, position = decision.limit_stop_travel(task, 90.0, 100.0, 0.0, force)  # a small change passes as asked
+    assert K == 90.0 and moved == pytest.approx(force * (1 / 100.0 - 1 / 90.0)) and position == moved
+
+
+def test_the_stop_never_passes_its_stroke_by_rounding():
+    """K driven to the ends of its range for thousands of decisions: the stop's position stays within the
+    stroke exactly (it reached 50.000000000000036 before the move was trimmed)."""
+    for H in (100, 1000):
+        env = jam_env.JamDragEnv(params={"H": H}, stop_stroke=50.0)
+        env.reset(seed=0)
+        worst = 0.0
+        for i in range(3000 if H == 100 else 600):
+            _, _, _, _, info = env.step(np.array([1.0 if i % 2 else -1.0], dtype=np.float32))
+            worst = max(worst, abs(info["stop_position"]))
+        assert worst <= 50.0
+        assert worst > 49.0  # the stroke was used to its end
+
+
+def test_the_out_record_is_a_plain_float_table():
+    b = DragBatch(TaskConfig.from_kwargs(), 3)
+    assert b.out_rows().shape == (3, decision.OUT_LEN) and np.shares_memory(b.out_rows(), b.out)
+    assert decision.OUT_LEN == len(decision.OUT_FIELDS) + len(b.out[0]["stats"])

@@ -11,10 +11,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from scenes import SHORT
+from scenes import SHORT, TASK_CONTROLS
 
 import jam_env
 from jam_env import CONTROLS, JamDragEnv
+from jam_env.engine.observation import obs_dim
 
 
 def rollout(env, n, seed, actions_seed=0):
@@ -28,12 +29,12 @@ def rollout(env, n, seed, actions_seed=0):
     return np.concatenate(out)
 
 
-@pytest.mark.parametrize("control", CONTROLS)
+@pytest.mark.parametrize(("task", "control"), TASK_CONTROLS)
 @pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi", "human"])
-def test_gymnasium_check_env_without_warnings(control, render_mode):
+def test_gymnasium_check_env_without_warnings(task, control, render_mode):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make("JamDrag-v0", control=control, render_mode=render_mode, **SHORT)
+        env = gym.make(task, control=control, render_mode=render_mode, **SHORT)
         check_env(env.unwrapped, skip_render_check=False)
         env.reset(seed=1)
         env.step(env.action_space.sample())
@@ -70,10 +71,10 @@ def test_same_seed_same_trajectory_and_different_seed_differs():
     assert not np.array_equal(a, c)
 
 
-@pytest.mark.parametrize("control", CONTROLS)
-def test_make_and_make_vec_1_are_equivalent(control):
-    env = gym.make("JamDrag-v0", control=control, max_episode_steps=25, **SHORT)
-    venv = gym.make_vec("JamDrag-v0", num_envs=1, control=control, max_episode_steps=25, **SHORT)
+@pytest.mark.parametrize(("task", "control"), TASK_CONTROLS)
+def test_make_and_make_vec_1_are_equivalent(task, control):
+    env = gym.make(task, control=control, max_episode_steps=25, **SHORT)
+    venv = gym.make_vec(task, num_envs=1, control=control, max_episode_steps=25, **SHORT)
     assert isinstance(venv.unwrapped, jam_env.JamDragVectorEnv)
     rng = np.random.default_rng(3)
     obs, _ = env.reset(seed=9)
@@ -136,7 +137,7 @@ def test_subproc_vec_env_runs():
     for cls in (DummyVecEnv, SubprocVecEnv):
         venv = make_vec_env("jam_env:JamDrag-v0", n_envs=4, seed=0, vec_env_cls=cls, env_kwargs=SHORT)
         obs = venv.reset()
-        assert obs.shape == (4, SHORT["history_length"] + 4)
+        assert obs.shape == (4, obs_dim(SHORT["history_length"]))
         for _ in range(5):
             obs, rewards, dones, infos = venv.step(np.zeros((4, 1), dtype=np.float32))
         assert np.all(np.isfinite(rewards)) and len(infos) == 4
@@ -150,7 +151,7 @@ def test_sb3_adapter_autoresets_like_sb3():
 
     venv = VecNormalize(VecMonitor(JamDragSB3VecEnv(3, max_episode_steps=5, seed=0, **SHORT)))
     obs = venv.reset()
-    assert obs.shape == (3, SHORT["history_length"] + 4)
+    assert obs.shape == (3, obs_dim(SHORT["history_length"]))
     for _ in range(5):
         obs, rewards, dones, infos = venv.step(np.zeros((3, 1)))
     assert dones.all()
@@ -186,7 +187,7 @@ def test_resolved_loading_substeps():
     _, _, _, _, info = env.step(np.array([1.0], dtype=np.float32))
     p = env.config.params
     du = info["K"] * info["v"] * env.config.decision_time / (p.k_t + info["K"]) / info["substeps"]
-    assert du <= env.config.max_compression_per_step * (1 + 1e-12)
+    assert du <= env.config.max_compression_for(p) * (1 + 1e-12)
 
 
 def test_bad_actions_are_refused_and_env_stays_usable():

@@ -28,11 +28,15 @@ with warnings.catch_warnings(record=True) as caught:
     import numpy as np
     import jam_env
     from jam_env.engine import fast
+    from jam_env.engine.medium import medium_record
     from jam_env.engine.rng import counter_uniform_py, seed_key_py
 n = 6
 R, theta, P = np.zeros(n), np.zeros(n), np.zeros(n)
 rcount, fstate, istate = np.zeros(n, np.int64), np.zeros(4), np.zeros(3, np.int64)
-fast.fast_init(R, theta, P, rcount, fstate, istate, np.uint64(seed_key_py(7)), 0.0, 1.0, 0.0)
+springs = fast.Springs(R, theta, P, rcount, fstate, istate, np.arange(1, n + 1), np.uint64(seed_key_py(7)))
+# theta_low = 0 and theta_span = 1: the thresholds are the counter generator's uniforms themselves
+medium = medium_record(jam_env.DragParams(d=1, H=n, f0=0.5, g0=0.5, g1=1.5, k0=1.0))
+fast.fast_init(springs, medium[0])
 print(json.dumps({
     "theta": theta.tolist(),
     "twin": [counter_uniform_py(7, i, 0) for i in range(n)],

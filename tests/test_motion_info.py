@@ -14,6 +14,7 @@ from replay import engine_seed, replay_decision, simulator_at
 
 import jam_env
 from jam_env import JamDragEnv
+from jam_env.engine.observation import feature_slices
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"stop_stroke": None}, {"control": "both", "stop_stroke": 5.0},
@@ -23,7 +24,7 @@ def test_motion_info_matches_an_independent_recomputation(kwargs):
     env.reset(seed=11)
     seed_int = engine_seed(11)
     actions = np.random.default_rng(5).uniform(-1, 1, size=(120, env.action_space.shape[0]))
-    K_prev, position, spanning = env._batch.out[0, 0], 0.0, 0
+    K_prev, position, spanning = env._batch.out[0]["K"], 0.0, 0
     for a in actions:
         sim = simulator_at(env, seed_int)
         force_before = sim.force
@@ -50,7 +51,7 @@ def test_relative_advance_is_the_medium_advance_less_the_stop_and_extension_chan
     the medium's advance minus the stop's displacement minus the change of the extension F/K."""
     env = JamDragEnv(params={"H": 30}, history_length=4, stop_stroke=None)
     env.reset(seed=3)
-    F0, K0 = env.force, env._batch.out[0, 0]
+    F0, K0 = env.force, env._batch.out[0]["K"]
     rel = medium = stop = 0.0
     rng = np.random.default_rng(0)
     for _ in range(300):
@@ -87,10 +88,11 @@ def test_the_stroke_holds_the_stop_and_clips_K():
 def test_observation_shows_the_stop_on_its_stroke_scale():
     env = JamDragEnv(stop_stroke=20.0)
     obs, _ = env.reset(seed=1)
-    assert obs.shape == (env.config.history_length + 4,) and obs[-1] == 0.0
+    stop = feature_slices(env.config.history_length)["stop"]
+    assert obs.shape == (env.config.obs_dim,) and obs[stop] == 0.0
     for _ in range(30):
         obs, _, _, _, info = env.step(np.array([-1.0], dtype=np.float32))
-        assert obs[-1] == pytest.approx(np.clip(info["stop_position"] / 20.0, -1, 1), abs=1e-6)
+        assert obs[stop] == pytest.approx(np.clip(info["stop_position"] / 20.0, -1, 1), abs=1e-6)
 
 
 def test_free_stop_task_id_keeps_the_first_semantics():
@@ -103,7 +105,7 @@ def test_free_stop_task_id_keeps_the_first_semantics():
     assert weights["force"] == 1.0 and weights["work"] == 0.0
     _, info = env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([0.5], dtype=np.float32))
-    assert info["reward_terms"]["progress"] == pytest.approx(info["v"] / 1.0)
+    assert info["reward_progress"] == pytest.approx(info["v"] / 1.0)
 
 
 @pytest.mark.parametrize("bad", [{"stop_stroke": -1.0}, {"stop_stroke": float("nan")}, {"stop_stroke": "x"},

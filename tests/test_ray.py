@@ -24,7 +24,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from agents.benchmark import BenchmarkDirError, check_out_dir, load_finished, write_json_atomic  # noqa: E402
-from agents.train_sb3 import ALGOS, HYPERPARAMS_DIR, HyperparamError, load_hyperparams  # noqa: E402
+from agents.zoo import ALGOS, HYPERPARAMS_DIR, HyperparamError, load_hyperparams  # noqa: E402
 
 pytestmark = pytest.mark.xdist_group("ray")
 

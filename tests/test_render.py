@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from jam_env.engine import batch
 from jam_env.engine.kernels_common import STAT_AVALANCHES, STAT_RESETS, STAT_SLIP_MAX, STAT_SPANNING
 from jam_env.task import render
 from jam_env.task.env import JamDragEnv
@@ -27,7 +26,7 @@ def test_text_names_the_decision_statistics():
     env.reset(seed=2)
     env.step(env.action_space.sample())
     text = env.render()
-    stats = env._batch.out[0, batch.OUT_STATS:]
+    stats = env._batch.out[0]["stats"]
     assert f"avalanches={int(stats[STAT_AVALANCHES])} " in text
     assert f"resets={int(stats[STAT_RESETS])} " in text
     assert f"spanning={int(stats[STAT_SPANNING])} " in text

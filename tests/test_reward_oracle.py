@@ -1,4 +1,4 @@
-"""Every ``info["reward_terms"]`` entry recomputed from a ``Simulator`` run of the same decision.
+"""Every ``info["reward_<term>"]`` entry recomputed from a ``Simulator`` run of the same decision.
 
 At the start of each decision the env's engine row becomes a ``Simulator`` (same seed key, same
 springs); the decision is replayed with the ``K``, ``v`` and sub-step count the env reports, with
@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from replay import engine_seed, replay_decision, simulator_at
 
+import jam_env
 from jam_env.task import REWARD_TERMS
 from jam_env.task.env import JamDragEnv
 
@@ -20,7 +21,7 @@ def expected_terms(config, sim, K, v, n_sub):
     """The reward terms of ``n_sub`` sub-steps at ``(K, v)`` from ``sim``'s force trace and avalanches."""
     p = config.params
     T = config.decision_time
-    F_scale = config.force_scale
+    F_scale = config.force_unit
     F0 = p.f0 * p.d * p.H * (p.H + 1) / 2
     v_ref = p.v if p.v > 0 else 1.0
     r = replay_decision(sim, K, v, T / n_sub, n_sub)
@@ -51,8 +52,9 @@ def test_reward_terms_match_a_simulator_replay(kwargs):
         sim = simulator_at(env, seed)
         _, reward, _, _, info = env.step(a)
         want = expected_terms(env.config, sim, info["K"], info["v"], info["substeps"])
-        got = info["reward_terms"]
-        assert list(got) == list(REWARD_TERMS)
+        assert list(want) == list(REWARD_TERMS), "every declared term needs its independent recomputation here"
+        got = jam_env.reward_terms(info)
+        assert list(got) == list(REWARD_TERMS) == [key[len("reward_"):] for key in info if key.startswith("reward_")]
         for name in REWARD_TERMS:
             assert got[name] == pytest.approx(want[name], rel=1e-8, abs=1e-9), name
             if want[name] != 0.0:

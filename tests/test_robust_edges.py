@@ -29,7 +29,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from jam_env import DragParams, Simulator
-from jam_env.engine import batch as batch_mod
+from jam_env.engine import decision
+from jam_env.engine.medium import medium_record
 from jam_env.engine.params import SCALE_RANGE
 from jam_env.engine.simulator import work_per_step
 from jam_env.task.config import (
@@ -37,7 +38,7 @@ from jam_env.task.config import (
     MAX_RESETS_PER_RESET,
     TaskConfig,
     control_bounds,
-    estimated_resets,
+    decision_resets,
 )
 from jam_env.task.env import JamDragEnv
 from jam_env.task.vector import JamDragVectorEnv
@@ -310,15 +311,19 @@ def test_every_task_setting_is_refused_or_steps_finite(params, control, decision
         config = TaskConfig.from_kwargs(**kwargs)
     except ValueError:
         return
-    cfg = config.config_vector()
-    assert np.all(np.isfinite(cfg))
+    task = config.task_record()[0]
+    assert all(np.all(np.isfinite(task[name])) for name in task.dtype.names if name not in ("stop_stroke",
+                                                                                             "workspace"))
+    p = config.params
+    med = medium_record(p)[0]
+    max_du = config.max_compression_for(p)
     K_lo, K_hi, v_lo, v_hi = control_bounds(config)
     for K_a, v_a in ((K_lo, v_lo), (K_hi, v_hi), (K_lo, v_hi), (K_hi, v_lo)):  # the sub-step guarantee
-        n, dU = batch_mod.plan_decision(cfg, K_a, v_a)
+        n, dU = decision.plan_decision(task, med, max_du, K_a, v_a)
         assert 1 <= n <= config.max_substeps
-        assert dU <= config.max_compression_per_step * (1 + 1e-12)
-    assert estimated_resets(config, K_hi, v_hi) <= MAX_RESETS_PER_DECISION
-    if estimated_resets(config, K_hi, v_hi) * (history_length + 3) > 1e6:
+        assert dU <= max_du * (1 + 1e-12)
+    assert decision_resets(config, p, K_hi, v_hi) <= MAX_RESETS_PER_DECISION
+    if decision_resets(config, p, K_hi, v_hi) * (history_length + 3) > 1e6:
         return  # accepted, but too slow for this test's time guard (the cost bound is tested above)
     warm_up()
     env = JamDragEnv(**kwargs)
@@ -328,8 +333,7 @@ def test_every_task_setting_is_refused_or_steps_finite(params, control, decision
     for a in actions:
         obs, reward, terminated, truncated, info = env.step(np.full(config.action_dim, a, dtype=np.float32))
         assert np.all(np.isfinite(obs)) and math.isfinite(reward), (kwargs, obs, reward, info)
-        flat = [x for k, x in info.items() if k != "reward_terms"] + list(info["reward_terms"].values())
-        assert all_finite(flat), info
+        assert all_finite(list(info.values())), info
     assert time.perf_counter() - start < TIME_BOUND
     assert MAX_RESETS_PER_RESET >= 1
 

@@ -8,7 +8,7 @@ import pytest
 from scenes import SHORT
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-import jam_env  # noqa: F401  (registers JamDrag-v0)
+import jam_env
 from jam_env.task.sb3 import JamDragSB3VecEnv
 
 N_ENVS = 3
@@ -19,7 +19,9 @@ def make_pair(**kwargs):
     kwargs = {**SHORT, **kwargs}
     dummy = DummyVecEnv([lambda: gym.make("JamDrag-v0", max_episode_steps=MAX_STEPS, **kwargs)] * N_ENVS)
     dummy.seed(0)
-    return JamDragSB3VecEnv(N_ENVS, max_episode_steps=MAX_STEPS, seed=0, **kwargs), dummy
+    adapter = JamDragSB3VecEnv(N_ENVS, max_episode_steps=MAX_STEPS, seed=0,
+                               **{**jam_env.TASK_IDS["JamDrag-v0"], **kwargs})
+    return adapter, dummy
 
 
 def assert_same_step(adapter, dummy, actions):

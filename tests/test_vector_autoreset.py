@@ -10,30 +10,15 @@ from scenes import SHORT
 
 import jam_env
 from jam_env import JamDragVectorEnv
+from jam_env.engine.observation import obs_dim
 
 N_ENVS = 3
 MAX_STEPS = 4
 
 
-def flatten(infos: dict) -> dict:
-    """``SyncVectorEnv`` infos with the nested ``reward_terms`` flattened to the native ``reward_<term>``."""
-    flat = {}
-    for key, value in infos.items():
-        if key == "reward_terms":
-            for term in jam_env.REWARD_TERMS:
-                flat[f"reward_{term}"] = value[term]
-                flat[f"_reward_{term}"] = value[f"_{term}"]
-        elif key == "_reward_terms":
-            continue
-        elif key == "final_info":
-            flat[key] = flatten(value)
-        else:
-            flat[key] = value
-    return flat
-
-
 def assert_infos_equal(native: dict, sync: dict) -> None:
-    sync = flatten(sync)
+    """The native vector env's infos are ``SyncVectorEnv``'s key for key: both are flat (no nested dict)."""
+    assert not [k for k, v in sync.items() if isinstance(v, dict) and k != "final_info"], sorted(sync)
     for key, expected in sync.items():
         assert key in native, key
         got = native[key]
@@ -64,8 +49,10 @@ def assert_step_equal(a, b) -> None:
 
 
 def make_pair(mode, **kwargs):
+    """The native vector env and a ``SyncVectorEnv`` of the default task (each sub-env draws its medium)."""
     kwargs = {**SHORT, **kwargs}
-    native = JamDragVectorEnv(N_ENVS, max_episode_steps=MAX_STEPS, autoreset_mode=mode, **kwargs)
+    native = JamDragVectorEnv(N_ENVS, max_episode_steps=MAX_STEPS, autoreset_mode=mode,
+                              **{**jam_env.TASK_IDS["JamDrag-v0"], **kwargs})
     sync = SyncVectorEnv([lambda: gym.make("JamDrag-v0", max_episode_steps=MAX_STEPS, **kwargs)] * N_ENVS,
                          autoreset_mode=mode)
     return native, sync
@@ -141,7 +128,7 @@ def test_torchrl_gym_env_and_vector_env_pass_check_env_specs():
 
     env = GymEnv("JamDrag-v0", **SHORT)  # passes frameskip and relies on the TypeError
     check_env_specs(env)
-    assert env.rollout(5)["next", "observation"].shape == (5, SHORT["history_length"] + 4)
+    assert env.rollout(5)["next", "observation"].shape == (5, obs_dim(SHORT["history_length"]))
     for mode in ("SameStep", "Disabled"):
         wrapped = GymWrapper(JamDragVectorEnv(2, max_episode_steps=3, autoreset_mode=mode, **SHORT))
         check_env_specs(wrapped)

@@ -25,6 +25,7 @@ calls does not change a single bit of the trajectory.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
@@ -45,13 +46,18 @@ I_STEP = 0  #: global step count
 I_QUEUE_READY = 1  #: 1 once the scratch queue matches P (0 after init or restore)
 I_LOAD_STEPS = 2  #: loading steps m since the anchor
 ISTATE_LEN = 3
-#: Offsets are dropped once ``U`` passes this many threshold windows ``theta_low + theta_span``.
-REBASE_WINDOWS = 8.0
 
-
-def rebase_point(theta_low: float, theta_span: float) -> float:
-    """The compression ``U`` past which ``fast_run`` subtracts the common offset (``rebase_at``)."""
-    return REBASE_WINDOWS * (theta_low + theta_span)
+#: One scene's springs: the saved state (``R``: ``U`` at each spring's last reset, ``theta``: its
+#: failure compression, ``P = R + theta``, ``rcount``: its reset count, ``fstate``/``istate``: the
+#: ``F_*``/``I_*`` slots above), the depth ``j`` of every spring and the seed key of the thresholds.
+Springs = namedtuple("Springs", "R theta P rcount fstate istate jdepth key")
+#: Scratch of the failure queue (``failure_queue.py``), rebuilt from ``P``: the springs failed in a
+#: step, bucket heads and links (bucket queue) or heap keys and indices (heap), and ``[cursor, size]``.
+Queue = namedtuple("Queue", "failed head link hk hi q")
+#: What a run records: the force after every ``force_every``-th global step into
+#: ``force_out[step//force_every - force_origin - 1]`` (none if 0), one avalanche record per failure
+#: step into ``step, size, slip, depth`` if ``record``, and the statistics ``stats`` (``STAT_*``).
+Recording = namedtuple("Recording", "force_every force_origin force_out record step size slip depth stats")
 
 
 @njit(**INLINE_KERNEL)
@@ -74,23 +80,24 @@ def state_force(fstate, istate, k_t):
 
 
 @njit(**KERNEL)
-def fast_init(R, theta, P, rcount, fstate, istate, key, theta_lo, theta_span, F0):
-    """All springs relaxed (``x = 0``) with thresholds from draw r = 0."""
+def fast_init(s, med):
+    """All springs relaxed (``x = 0``) with thresholds from draw r = 0 (``s``: ``Springs``, ``med``: medium record)."""
     p_max = -np.inf
+    R, theta, P = s.R, s.theta, s.P
     for n in range(R.shape[0]):
         R[n] = 0.0
-        rcount[n] = 0
-        theta[n] = threshold_draw(key, n, 0, theta_lo, theta_span)
+        s.rcount[n] = 0
+        theta[n] = threshold_draw(s.key, n, 0, med.theta_low, med.theta_span)
         P[n] = theta[n]
         if theta[n] > p_max:
             p_max = theta[n]
-    fstate[F_U_ANCHOR] = 0.0
-    fstate[F_FORCE_ANCHOR] = F0
-    fstate[F_P_MAX] = p_max
-    fstate[F_DU] = 0.0
-    istate[I_STEP] = 0
-    istate[I_QUEUE_READY] = 0
-    istate[I_LOAD_STEPS] = 0
+    s.fstate[F_U_ANCHOR] = 0.0
+    s.fstate[F_FORCE_ANCHOR] = med.ambient_force
+    s.fstate[F_P_MAX] = p_max
+    s.fstate[F_DU] = 0.0
+    s.istate[I_STEP] = 0
+    s.istate[I_QUEUE_READY] = 0
+    s.istate[I_LOAD_STEPS] = 0
 
 
 @njit(**KERNEL)
@@ -125,34 +132,34 @@ def _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span):
 
 
 @njit(**INLINE_KERNEL)
-def fast_cascade(U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, p_max,
-                 key, k0, K, theta_lo, theta_span, depth_sum, n, prev):
+def fast_cascade(U, s, qu, med, K, p_max, n, prev):
     """Relax a loaded state at compression ``U``; ``n`` (the queue's first spring, with its
     list predecessor ``prev`` from ``queue_peek``) must fail.
 
     Returns ``(n_reset, slip, depth, p_max, spanning)``.  After a spanning
     avalanche the offset is reset: all ``R_n = 0`` and the caller must take ``U = 0``.
     """
+    R, P, jdepth, failed = s.R, s.P, s.jdepth, qu.failed
+    buckets, inv_w = med.buckets, med.inv_w
     depth = jdepth[n]
     released = 0.0  # sum_B j_n x_n (times k0 gives the released force)
-    unreset_depth_sum = depth_sum
+    unreset_depth_sum = med.depth_sum
     slip = 0.0
     n_failed = 0
     while True:  # failures in threshold order; the slip only grows
         if U + slip >= p_max or n == -1:  # every remaining spring fails: finish in bulk
-            slip, p_max = _spanning_avalanche(U, R, theta, P, rcount, jdepth, buckets, head, link, hk, hi,
-                                              inv_w, q, key, k0, K, theta_lo, theta_span)
+            slip, p_max = _spanning_avalanche(U, s, qu, med, K)
             return R.shape[0], slip, depth, p_max, True
         if P[n] > U + slip:
             break
-        queue_pop(P, buckets, head, link, hk, hi, inv_w, q, n, prev)
+        queue_pop(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q, n, prev)
         released, unreset_depth_sum, slip, n_failed = _fail(
-            n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, k0, K)
-        n, prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
+            n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, med.k0, K)
+        n, prev = queue_peek(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q)
     end = U + slip
-    p_max = _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, theta_span, p_max)
+    p_max = _reset_failed(s, failed, n_failed, end, med, p_max)
     for b in range(n_failed):
-        queue_push(P, buckets, head, link, hk, hi, inv_w, q, failed[b])
+        queue_push(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q, failed[b])
     return n_failed, slip, depth, p_max, False
 
 
@@ -168,14 +175,15 @@ def _fail(n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, k0, K)
 
 
 @njit(**INLINE_KERNEL)
-def _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, theta_span, p_max):
+def _reset_failed(s, failed, n_failed, end, med, p_max):
     """Reset the springs ``failed[:n_failed]`` at compression ``end`` with fresh thresholds;
     returns the new ``P_max``.  They were out of the failure queue during the step."""
+    R, theta, P, rcount = s.R, s.theta, s.P, s.rcount
     for b in range(n_failed):
         n = failed[b]
         R[n] = end
         rcount[n] += 1
-        t = threshold_draw(key, n, rcount[n], theta_lo, theta_span)
+        t = threshold_draw(s.key, n, rcount[n], med.theta_low, med.theta_span)
         theta[n] = t
         P[n] = end + t
         if P[n] > p_max:
@@ -184,16 +192,16 @@ def _reset_failed(R, theta, P, rcount, failed, n_failed, end, key, theta_lo, the
 
 
 @njit(**KERNEL)
-def _spanning_avalanche(U, R, theta, P, rcount, jdepth, buckets, head, link, hk, hi, inv_w, q, key, k0, K,
-                        theta_lo, theta_span):
+def _spanning_avalanche(U, s, qu, med, K):
     """Every spring fails: ``D = sum_n k_n x_n / K`` in one O(N) pass, then all reset at ``U = 0``
     (the offset is dropped) and the queue is rebuilt.  Returns ``(slip, p_max)``."""
+    R, jdepth = s.R, s.jdepth
     released = 0.0
     for m in range(R.shape[0]):
         released += jdepth[m] * (U - R[m])
-    p_max = _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span)
-    queue_build(P, buckets, head, link, hk, hi, inv_w, 0.0, q)
-    return k0 * released / K, p_max
+    p_max = _bulk_reset(R, s.theta, s.P, s.rcount, s.key, med.theta_low, med.theta_span)
+    queue_build(s.P, med.buckets, qu.head, qu.link, qu.hk, qu.hi, med.inv_w, 0.0, qu.q)
+    return med.k0 * released / K, p_max
 
 
 @njit(**INLINE_KERNEL)
@@ -213,23 +221,27 @@ def _first_failure(u_anchor, load_steps, dU, target, limit):
 
 
 @njit(**KERNEL)
-def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, fstate, istate,
-             key, k0, K, dU, theta_lo, theta_span, depth_sum, F0, rebase_at,
-             n_steps, force_every, force_origin, force_out, record,
-             rec_step, rec_size, rec_slip, rec_depth, stats):
-    """Advance up to ``n_steps`` steps at compression ``dU`` per step.
+def fast_run(s, qu, med, K, dU, n_steps, rec):
+    """Advance ``n_steps`` steps of the paper's algorithm at compression ``dU`` per step (Sec. II, eqs. 1-3).
 
-    ``failed, head, link, hk, hi, q`` are scratch for the failure queue
-    (``failure_queue.py``; ``buckets`` picks its kind, ``inv_w`` its bucket
-    width); it is rebuilt from ``P`` when ``istate[I_QUEUE_READY]`` is 0.
-    Stops early (before a failure step) if ``record`` and the record buffers
-    are full.  Force samples go to ``force_out[step//force_every - force_origin - 1]``
-    for global steps that are multiples of ``force_every`` (none if 0).
+    Args:
+        s: the scene's springs (``Springs``), updated in place.
+        qu: failure-queue scratch (``Queue``); rebuilt from ``s.P`` when ``s.istate[I_QUEUE_READY]`` is 0.
+        med: the scene's medium record (``medium.MEDIUM_DTYPE``: ``k0``, ``k_t``, thresholds, queue settings).
+        K: stiffness of the holder's spring for these steps.
+        dU: compression per loading step, ``K*v*dt/(k_t+K)`` (eqs. 1-2) or ``K*v*dt/k_t`` (eq. 3).
+        n_steps: steps to take (int64).
+        rec: what to record (``Recording``); stops early, before a failure step, once ``rec.record`` is
+            set and the record buffers are full.
+
     Returns ``(steps_done, records_written)``.
     """
+    R, P, jdepth, fstate, istate = s.R, s.P, s.jdepth, s.fstate, s.istate
+    stats, force_every, force_origin, force_out = rec.stats, rec.force_every, rec.force_origin, rec.force_out
+    buckets, inv_w = med.buckets, med.inv_w
     n_springs = R.shape[0]
-    cap = rec_step.shape[0]
-    k_t = k0 * depth_sum
+    cap = rec.step.shape[0]
+    k_t = med.k_t
     # Fold pending loading into the anchor when the step size changes.
     if dU != fstate[F_DU]:
         m_old = istate[I_LOAD_STEPS]
@@ -240,7 +252,7 @@ def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, i
     rise = k_t * dU
     if istate[I_QUEUE_READY] == 0:
         U_now = state_compression(fstate, istate)
-        queue_build(P, buckets, head, link, hk, hi, inv_w, U_now, q)
+        queue_build(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, U_now, qu.q)
         istate[I_QUEUE_READY] = 1
     u_anchor = fstate[F_U_ANCHOR]
     f_anchor = fstate[F_FORCE_ANCHOR]
@@ -251,9 +263,9 @@ def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, i
     n_rec = 0
     while step < end:
         remaining = end - step
-        first, first_prev = queue_peek(P, buckets, head, link, hk, hi, inv_w, q)
+        first, first_prev = queue_peek(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q)
         m = _first_failure(u_anchor, m_load, dU, P[first], remaining)
-        if m <= remaining and record and n_rec == cap:
+        if m <= remaining and rec.record and n_rec == cap:
             break
         quiet = min(m - 1, remaining)
         if quiet > 0:
@@ -261,8 +273,8 @@ def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, i
             add_force_steps(stats, f_next, rise, quiet)
             if force_every > 0:
                 first_sample = (step // force_every + 1) * force_every
-                for s in range(first_sample, step + quiet + 1, force_every):
-                    force_out[s // force_every - force_origin - 1] = loaded(f_anchor, m_load + s - step, rise)
+                for t in range(first_sample, step + quiet + 1, force_every):
+                    force_out[t // force_every - force_origin - 1] = loaded(f_anchor, m_load + t - step, rise)
             step += quiet
             m_load += quiet
         if m > remaining:
@@ -272,27 +284,25 @@ def fast_run(R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, i
         m_load += 1
         U = loaded(u_anchor, m_load, dU)
         force_loaded = loaded(f_anchor, m_load, rise)
-        n_reset, slip, depth, p_max, spanning = fast_cascade(
-            U, R, theta, P, rcount, jdepth, failed, buckets, head, link, hk, hi, inv_w, q, p_max,
-            key, k0, K, theta_lo, theta_span, depth_sum, first, first_prev)
+        n_reset, slip, depth, p_max, spanning = fast_cascade(U, s, qu, med, K, p_max, first, first_prev)
         m_load = 0
         if spanning:
             u_anchor = 0.0
-            f_anchor = F0
+            f_anchor = med.ambient_force
         else:
             u_anchor = U + slip
             f_anchor = force_loaded - K * slip
-            if u_anchor > rebase_at:
+            if u_anchor > med.rebase_at:
                 _rebase(R, P, u_anchor)
-                queue_build(P, buckets, head, link, hk, hi, inv_w, 0.0, q)
+                queue_build(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, 0.0, qu.q)
                 p_max -= u_anchor
                 u_anchor = 0.0
-                f_anchor = fast_force_exact(R, jdepth, 0.0, k0, F0)
+                f_anchor = fast_force_exact(R, jdepth, 0.0, med.k0, med.ambient_force)
         add_avalanche(stats, n_reset, slip, K, n_springs)
         add_slip_work(stats, slip, f_anchor, K)
         add_force_steps(stats, f_anchor, 0.0, 1)
-        if record:
-            write_record(rec_step, rec_size, rec_slip, rec_depth, n_rec, step, n_reset, slip, depth)
+        if rec.record:
+            write_record(rec.step, rec.size, rec.slip, rec.depth, n_rec, step, n_reset, slip, depth)
             n_rec += 1
         if force_every > 0 and step % force_every == 0:
             force_out[step // force_every - force_origin - 1] = f_anchor

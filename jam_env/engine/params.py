@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from typing import Any
 
 import numpy as np
@@ -31,23 +30,6 @@ SCALE_RANGE = (1e-100, 1e100)
 #: Smallest non-zero compression per step: below it ``K*v*dt/(k_t+K)`` would
 #: round to zero (or a subnormal) and the medium would silently stop loading.
 MIN_COMPRESSION_PER_STEP = 1e-300
-
-
-def physical_memory() -> int | None:
-    """Bytes of physical memory of this machine, or ``None`` if the OS does not say."""
-    try:
-        pages, size = os.sysconf("SC_PHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
-    except (AttributeError, OSError, ValueError):
-        return None
-    return pages * size if pages > 0 and size > 0 else None
-
-
-def check_memory(nbytes: float, what: str, hint: str = "use fewer or smaller scenes") -> None:
-    """``ValueError`` if allocating ``nbytes`` for ``what`` cannot fit in physical memory."""
-    total = physical_memory()
-    if total is not None and nbytes > total:
-        raise ValueError(f"{what} needs {nbytes:.3g} bytes ({nbytes / 2**30:.3g} GiB), more than the "
-                         f"{total / 2**30:.3g} GiB of physical memory; {hint}")
 
 
 def check_scale(description: str, value: float, names: str, *, low: float = SCALE_RANGE[0],

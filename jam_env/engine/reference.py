@@ -16,6 +16,8 @@ engine is checked against; it favours transparency over speed.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
@@ -23,15 +25,20 @@ from .jit import KERNEL
 from .kernels_common import STAT_FORCE_MAX, STAT_FORCE_SUM, STAT_STEPS, add_avalanche, add_slip_work, write_record
 from .rng import threshold_draw
 
+#: The paper's state of one scene: spring forces ``f``, thresholds ``g``, reset counts, ``istate[0]``
+#: the global step count; the depth ``j`` of every spring, a per-step scratch flag, the seed key.
+RefSprings = namedtuple("RefSprings", "f g rcount istate jdepth reset_flag key")
+
 
 @njit(**KERNEL)
-def reference_init(f, g, rcount, jdepth, key, f0, g0, g1):
-    """All springs at their ambient force with thresholds from draw r = 0."""
-    for n in range(f.shape[0]):
-        j = jdepth[n]
-        rcount[n] = 0
-        f[n] = f0 * j
-        g[n] = threshold_draw(key, n, 0, g0 * j, (g1 - g0) * j)
+def reference_init(s, med):
+    """All springs at their ambient force with thresholds from draw r = 0 (``s``: ``RefSprings``)."""
+    f0, g0, g1 = med.f0, med.g0, med.g1
+    for n in range(s.f.shape[0]):
+        j = s.jdepth[n]
+        s.rcount[n] = 0
+        s.f[n] = f0 * j
+        s.g[n] = threshold_draw(s.key, n, 0, g0 * j, (g1 - g0) * j)
 
 
 @njit(**KERNEL)
@@ -94,25 +101,30 @@ def reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1, k0, K, dU,
 
 
 @njit(**KERNEL)
-def reference_run(f, g, rcount, jdepth, reset_flag, istate, key, f0, g0, g1, k0, K, dU,
-                  depth_sum, n_steps, force_every, force_origin, force_out, record,
-                  rec_step, rec_size, rec_slip, rec_depth, stats):
-    """Run up to ``n_steps`` steps; stop early if the record buffers fill.
+def reference_run(s, med, K, dU, n_steps, rec):
+    """Run up to ``n_steps`` steps of the paper's algorithm; stop early if the record buffers fill.
 
-    ``istate[0]`` is the global step count.  Force samples go to
-    ``force_out[step//force_every - force_origin - 1]`` at global steps that are
-    multiples of ``force_every`` (none if 0).
+    Args:
+        s: the scene's state (``RefSprings``), updated in place.
+        med: the scene's medium record (``medium.MEDIUM_DTYPE``).
+        K, dU, n_steps: the holder's stiffness, the compression per loading step, the steps to take.
+        rec: what to record (``fast.Recording``): force samples go to
+            ``force_out[step//force_every - force_origin - 1]`` at global steps that are multiples of
+            ``force_every`` (none if 0).
+
     Returns ``(steps_done, records_written)``.
     """
+    f, istate, stats = s.f, s.istate, rec.stats
+    force_every = rec.force_every
     n_springs = f.shape[0]
-    cap = rec_step.shape[0]
+    cap = rec.step.shape[0]
     n_rec = 0
     done = 0
     while done < n_steps:
-        if record and n_rec == cap:
+        if rec.record and n_rec == cap:
             break
-        size, slip, depth = reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1,
-                                           k0, K, dU, depth_sum)
+        size, slip, depth = reference_step(f, s.g, s.rcount, s.jdepth, s.reset_flag, s.key, med.f0, med.g0, med.g1,
+                                           med.k0, K, dU, med.depth_sum)
         done += 1
         istate[0] += 1
         step = istate[0]
@@ -124,9 +136,9 @@ def reference_run(f, g, rcount, jdepth, reset_flag, istate, key, f0, g0, g1, k0,
         if size > 0:
             add_avalanche(stats, size, slip, K, n_springs)
             add_slip_work(stats, slip, force, K)
-            if record:
-                write_record(rec_step, rec_size, rec_slip, rec_depth, n_rec, step, size, slip, depth)
+            if rec.record:
+                write_record(rec.step, rec.size, rec.slip, rec.depth, n_rec, step, size, slip, depth)
                 n_rec += 1
         if force_every > 0 and step % force_every == 0:
-            force_out[step // force_every - force_origin - 1] = force
+            rec.force_out[step // force_every - rec.force_origin - 1] = force
     return done, n_rec

@@ -16,6 +16,8 @@ order therefore draw identical thresholds.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -69,6 +71,17 @@ def threshold_draw(key: np.uint64, n: np.int64, r: np.int64, low: float, span: f
     the reference engine force thresholds (``low = g0*j``, ``span = (g1-g0)*j``).
     """
     return low + span * counter_uniform(key, n, r)
+
+
+@njit(**INLINE_KERNEL)
+def normal_pair(key: np.uint64, n: np.int64, r: np.int64) -> tuple[float, float]:
+    """Two independent standard normal draws (Box-Muller) from draw ``r`` of streams ``n`` and ``n + 1``.
+
+    The springs use streams ``0..N-1``; the task's sensor noise uses stream ``N`` and ``N + 1``.
+    """
+    radius = math.sqrt(-2.0 * math.log(counter_uniform(key, n, r)))
+    angle = 2.0 * math.pi * counter_uniform(key, n + 1, r)
+    return radius * math.cos(angle), radius * math.sin(angle)
 
 
 @njit(**ALLOC_KERNEL)  # allocates its result: keeps reference counting

@@ -16,9 +16,11 @@ import numpy as np
 
 from ..validation import check_int, check_real
 from . import fast, reference
-from .failure_queue import Q_LEN, queue_parameters
+from .failure_queue import Q_LEN
 from .kernels_common import STAT_FORCE_MAX, STAT_NAMES, new_stats
-from .params import DragParams, check_memory
+from .medium import medium_record
+from .memory import check_memory
+from .params import DragParams
 from .rng import seed_key, threshold_draws
 
 _EPS = float(np.finfo(np.float64).eps)
@@ -82,23 +84,23 @@ class _ReferenceEngine:
     def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
         n = params.n_springs
         self.params, self.key, self.jdepth = params, key, jdepth
+        self.medium = medium_record(params)
         self.f = np.empty(n)
         self.g = np.empty(n)
         self.rcount = np.empty(n, dtype=np.int64)
         self.istate = np.zeros(1, dtype=np.int64)
         self.reset_flag = np.zeros(n, dtype=np.bool_)
-        reference.reference_init(self.f, self.g, self.rcount, jdepth, key, params.f0, params.g0, params.g1)
+        reference.reference_init(self._springs(), self.medium[0])
+
+    def _springs(self) -> reference.RefSprings:
+        return reference.RefSprings(self.f, self.g, self.rcount, self.istate, self.jdepth, self.reset_flag, self.key)
 
     @property
     def step_count(self) -> int:
         return int(self.istate[0])
 
-    def run(self, K, dU, n_steps, force_every, force_origin, force_out, record, rec, stats):
-        p = self.params
-        return reference.reference_run(
-            self.f, self.g, self.rcount, self.jdepth, self.reset_flag, self.istate, self.key,
-            p.f0, p.g0, p.g1, p.k0, K, dU, p.depth_sum, n_steps, force_every, force_origin,
-            force_out, record, rec[0], rec[1], rec[2], rec[3], stats)
+    def run(self, K, dU, n_steps, rec: fast.Recording):
+        return reference.reference_run(self._springs(), self.medium[0], K, dU, n_steps, rec)
 
     def force(self) -> float:
         return float(reference.reference_force(self.f))
@@ -141,36 +143,30 @@ class _FastEngine:
     def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
         n = params.n_springs
         self.params, self.key, self.jdepth = params, key, jdepth
+        self.medium = medium_record(params)
         self.R = np.empty(n)
         self.theta = np.empty(n)
         self.P = np.empty(n)
         self.rcount = np.empty(n, dtype=np.int64)
         self.fstate = np.zeros(fast.FSTATE_LEN)
         self.istate = np.zeros(fast.ISTATE_LEN, dtype=np.int64)
-        # Scratch: the failure queue and the list of springs failed in a step.
-        self.buckets, n_buckets, self.inv_w = queue_parameters(params.theta_low, params.theta_span, n)
-        self.failed = np.empty(n, dtype=np.int64)
-        self.link = np.empty(n if self.buckets else 0, dtype=np.int64)
-        self.head = np.empty(n_buckets, dtype=np.int64)
-        self.hk = np.empty(0 if self.buckets else n)
-        self.hi = np.empty(0 if self.buckets else n, dtype=np.int64)
-        self.q = np.zeros(Q_LEN, dtype=np.int64)
-        self.rebase_at = fast.rebase_point(params.theta_low, params.theta_span)
-        fast.fast_init(self.R, self.theta, self.P, self.rcount, self.fstate, self.istate, key,
-                       params.theta_low, params.theta_span, params.ambient_force)
+        # Scratch: the failure queue (bucket heads and links, or a heap) and the springs failed in a step.
+        med = self.medium[0]
+        buckets = bool(med["buckets"])
+        self.queue = fast.Queue(failed=np.empty(n, dtype=np.int64), head=np.empty(med["n_buckets"], dtype=np.int64),
+                                link=np.empty(n if buckets else 0, dtype=np.int64), hk=np.empty(0 if buckets else n),
+                                hi=np.empty(0 if buckets else n, dtype=np.int64), q=np.zeros(Q_LEN, dtype=np.int64))
+        fast.fast_init(self._springs(), med)
+
+    def _springs(self) -> fast.Springs:
+        return fast.Springs(self.R, self.theta, self.P, self.rcount, self.fstate, self.istate, self.jdepth, self.key)
 
     @property
     def step_count(self) -> int:
         return int(self.istate[fast.I_STEP])
 
-    def run(self, K, dU, n_steps, force_every, force_origin, force_out, record, rec, stats):
-        p = self.params
-        return fast.fast_run(
-            self.R, self.theta, self.P, self.rcount, self.jdepth, self.failed, self.buckets, self.head,
-            self.link, self.hk, self.hi, self.inv_w, self.q, self.fstate, self.istate, self.key,
-            p.k0, K, dU, p.theta_low, p.theta_span,
-            p.depth_sum, p.ambient_force, self.rebase_at, n_steps, force_every, force_origin,
-            force_out, record, rec[0], rec[1], rec[2], rec[3], stats)
+    def run(self, K, dU, n_steps, rec: fast.Recording):
+        return fast.fast_run(self._springs(), self.queue, self.medium[0], K, dU, n_steps, rec)
 
     def _u(self) -> float:
         return float(fast.state_compression(self.fstate, self.istate))
@@ -248,10 +244,16 @@ EVENT_WORK = 8.0
 RESETS_PER_LOADING = 4.0
 
 
+def estimated_resets(params: DragParams, loading: float, n_steps: float) -> float:
+    """Estimated spring resets while the springs are loaded by ``loading`` cells in ``n_steps`` steps:
+    ``RESETS_PER_LOADING*N`` per mean failure compression, and never more than N per step."""
+    mean_theta = params.theta_low + 0.5 * params.theta_span
+    return min(n_steps * params.n_springs, RESETS_PER_LOADING * params.n_springs * loading / mean_theta)
+
+
 def resets_per_step(params: DragParams, dU: float) -> float:
     """Estimated spring resets per step at compression ``dU`` per step (at most N)."""
-    mean_theta = params.theta_low + 0.5 * params.theta_span
-    return min(float(params.n_springs), RESETS_PER_LOADING * params.n_springs * dU / mean_theta)
+    return estimated_resets(params, dU, 1.0)
 
 
 def work_per_step(params: DragParams, dU: float, engine: str = "fast") -> float:
@@ -274,8 +276,8 @@ def engine_bytes(params: DragParams, engine: str) -> int:
     n = params.n_springs
     if engine == "reference":
         return n * (8 * 4 + 1)
-    buckets, n_buckets, _ = queue_parameters(params.theta_low, params.theta_span, n)
-    return 8 * (6 * n + (n_buckets if buckets else 2 * n))
+    med = medium_record(params)[0]
+    return 8 * (6 * n + (int(med["n_buckets"]) if med["buckets"] else 2 * n))
 
 
 def _array_shapes(engine: str, n: int) -> dict[str, tuple[int, ...]]:
@@ -414,8 +416,9 @@ class Simulator:
         while True:
             # Bounded work per compiled call, so that Ctrl-C lands between calls (the engines
             # are bit-exact under splitting a run); records go on after the ones written.
-            steps, n_rec = self._state.run(self.K, dU, min(n_steps - done, chunk), force_every, force_origin,
-                                           force_out, record_avalanches, tuple(a[used:] for a in rec), stats)
+            recording = fast.Recording(force_every, force_origin, force_out, record_avalanches,
+                                       *(a[used:] for a in rec), stats)
+            steps, n_rec = self._state.run(self.K, dU, min(n_steps - done, chunk), recording)
             done += steps
             used += n_rec
             if done >= n_steps:

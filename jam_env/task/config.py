@@ -1,12 +1,14 @@
-"""The control task on top of the drag model: scenes, controls, observation and reward.
+"""The control task on top of the drag model: scenes, media, controls, the holder, observation and reward.
 
-``TaskConfig`` turns the environment's keyword arguments into validated numbers;
-``env.py`` and ``vector.py`` share it and the batched kernels in ``batch.py``.
+``TaskConfig`` turns the environment's keyword arguments into validated numbers, once; it builds
+the typed records the kernels read (``task_record``, and through ``engine.medium`` one medium
+record per sub-environment).  ``env.py`` and ``vector.py`` share it and the batched kernels of
+``jam_env.engine``.
 
-Time is measured in the paper's units (``dt = 1`` steps of the paper's figures).
-One *decision* lasts ``decision_time`` time units; inside it the engine takes
-``n`` sub-steps chosen from the current ``K`` and ``v`` so that the compression
-per sub-step ``dU = K*v*dt/(k_t+K)`` stays at most ``max_compression_per_step``
+Time is measured in the paper's units (``dt = 1`` steps of the paper's figures).  One
+*decision* lasts ``decision_time`` time units; inside it the engine takes ``n`` sub-steps
+chosen from the current ``K`` and ``v`` so that the compression per sub-step
+``dU = K*v*dt/(k_t+K)`` stays at most the medium's ``max_compression_per_step``
 (docs/model.md, "Resolving the loading").  Quiet sub-steps cost nothing.
 """
 
@@ -18,16 +20,15 @@ from typing import Any
 
 import numpy as np
 
-from ..engine.failure_queue import queue_parameters
-from ..engine.fast import rebase_point
-from ..engine.kernels_common import loading_compression
+from ..engine.decision import TASK_DTYPE
+from ..engine.observation import obs_dim
 from ..engine.params import DragParams, check_scale
-from ..errors import reject_unknown_kwargs
+from ..engine.reward import DEFAULT_WEIGHTS, TERM_NAMES
+from ..engine.simulator import estimated_resets
+from ..errors import InvalidArgumentError, reject_unknown_kwargs
 from ..validation import check_int, check_range, check_real
 
 CONTROLS = ("stiffness", "velocity", "both")
-#: Codes of the controls in the config vector (``C_CONTROL``): their index in ``CONTROLS``.
-CONTROL_STIFFNESS, CONTROL_VELOCITY, CONTROL_BOTH = (float(i) for i in range(len(CONTROLS)))
 
 #: Named scenes.  ``default`` is the RL task; the ``paper_*`` ones are Fig. 2 and 3b.
 SCENES: dict[str, dict[str, Any]] = {
@@ -38,8 +39,8 @@ SCENES: dict[str, dict[str, Any]] = {
     "paper_fig3b_soft": dict(d=1, H=1000, k0=1e-6),
 }
 
-#: Reward terms, in the order of ``info["reward_terms"]`` and of the weights.
-REWARD_TERMS = ("force", "slip", "size", "progress", "work")
+#: Reward terms, in the order of ``info["reward_<term>"]`` and of the weights (``engine/reward.py``).
+REWARD_TERMS = TERM_NAMES
 
 #: How the ``progress`` term counts the advance: ``"relative"`` the medium's advance
 #: relative to the cylinder (loading compression plus slips), ``"medium"`` the medium's
@@ -47,18 +48,20 @@ REWARD_TERMS = ("force", "slip", "size", "progress", "work")
 PROGRESS_MEASURES = ("relative", "medium")
 
 #: Default reward weights: drag work and slips per unit of relative advance, plus progress.
-DEFAULT_REWARD_WEIGHTS = (0.0, 25.0, 0.0, 1.0, 1.0)
+DEFAULT_REWARD_WEIGHTS = DEFAULT_WEIGHTS
 
 #: Default half-stroke of the stop (cells): how far a change of ``K`` may move it from home.
 DEFAULT_STOP_STROKE = 50.0
 
-# Layout of the float config vector handed to the kernels.
-(C_K_MIN, C_K_MAX, C_V_MIN, C_V_MAX, C_K_FIXED, C_V_FIXED, C_DECISION_TIME, C_MAX_DU,
- C_FORCE_SCALE, C_SLIP_SCALE, C_W_FORCE, C_W_SLIP, C_W_SIZE, C_W_PROGRESS, C_V_REF,
- C_CONTROL, C_MAX_SUBSTEPS, C_TERMINATE_SPANNING, C_K0, C_THETA_LOW, C_THETA_SPAN,
- C_DEPTH_SUM, C_F0, C_REBASE_AT, C_EXACT, C_N_SPRINGS, C_BURN_IN, C_BUCKETS, C_N_BUCKETS,
- C_INV_W, C_W_WORK, C_STOP_STROKE, C_PROGRESS_RELATIVE) = range(33)
-CONFIG_LEN = 33
+#: The medium fields a prior may draw per episode (log-uniform between its bounds).  Only ``k0``:
+#: the grains' stiffness is invisible to a soft holder and shows in the force only when the holder
+#: is stiff enough to feel it (docs/agents.md, "The hidden medium").
+MEDIUM_FIELDS = ("k0",)
+#: Widest ratio ``high/low`` of a prior's bounds.
+MAX_PRIOR_RATIO = 1e6
+
+#: Sub-steps per threshold window of the default resolution of the loading.
+SUBSTEPS_PER_WINDOW = 4000.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +81,10 @@ class TaskConfig:
     terminate_on_spanning: bool = False
     stop_stroke: float | None = DEFAULT_STOP_STROKE
     progress: str = "relative"
+    workspace: float | None = None
+    medium_prior: tuple[tuple[str, float, float], ...] | None = None
+    sensor_noise: float = 0.0
+    start_action: tuple[float, float] = (0.0, 0.0)
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -91,53 +98,60 @@ class TaskConfig:
                     reward_weights: dict[str, float] | None = None,
                     burn_in: float = 3.0, terminate_on_spanning: bool = False,
                     stop_stroke: float | None = DEFAULT_STOP_STROKE,
-                    progress: str = "relative") -> TaskConfig:
-        if control not in CONTROLS:
-            raise ValueError(f"control must be one of {CONTROLS}; got {control!r}")
+                    progress: str = "relative", workspace: float | None = None,
+                    medium_prior: dict[str, tuple[float, float]] | None = None,
+                    sensor_noise: float = 0.0, start_action: float | tuple[float, float] = 0.0) -> TaskConfig:
+        if not isinstance(control, str) or control not in CONTROLS:
+            raise InvalidArgumentError(f"control must be one of {CONTROLS}; got {control!r}")
         if not isinstance(scene, str) or scene not in SCENES:
-            raise ValueError(f"scene must be one of {sorted(SCENES)}; got {scene!r}")
+            raise InvalidArgumentError(f"scene must be one of {sorted(SCENES)}; got {scene!r}")
         base = DragParams.paper(**SCENES[scene])
         if isinstance(params, DragParams):
             base = params
         elif isinstance(params, dict):
-            base = base.replace(**params)
+            try:
+                base = base.replace(**params)
+            except (TypeError, ValueError) as err:
+                raise InvalidArgumentError(f"params: {err}") from None
         elif params is not None:
-            raise ValueError(f"params must be a DragParams, a dict of DragParams overrides or None; "
-                             f"got {type(params).__name__}")
+            raise InvalidArgumentError(f"params must be a DragParams, a dict of DragParams overrides or None; "
+                                       f"got {type(params).__name__}")
         decision_time = check_real("decision_time", decision_time, 0.0, 1e12, low_open=True)
         history_length = check_int("history_length", history_length, 1, 4096)
         K_range = check_range("K_range", K_range, 0.0, 1e12, open_low=True)
         v_range = check_range("v_range", v_range, 0.0, 1e12, open_low=False)
-        if max_compression_per_step is None:
-            # 1/4000 of the threshold span: far below it (docs/model.md, "Resolving the loading").
-            width = base.theta_span if base.theta_span > 0 else base.theta_low
-            max_compression_per_step = width / 4000.0
-        max_compression_per_step = check_real("max_compression_per_step", max_compression_per_step,
-                                               0.0, 1e12, low_open=True)
+        if max_compression_per_step is not None:
+            max_compression_per_step = check_real("max_compression_per_step", max_compression_per_step,
+                                                   0.0, 1e12, low_open=True)
         weights = dict(zip(REWARD_TERMS, cls.reward_weights))
         if reward_weights is not None:
             if not isinstance(reward_weights, dict):
-                raise ValueError(f"reward_weights must be a dict with keys from {REWARD_TERMS}")
+                raise InvalidArgumentError(f"reward_weights must be a dict with keys from {REWARD_TERMS}")
             unknown = set(reward_weights) - set(REWARD_TERMS)
             if unknown:
-                raise ValueError(f"reward_weights has unknown terms {sorted(unknown)}; "
-                                 f"allowed: {REWARD_TERMS}")
+                raise InvalidArgumentError(f"reward_weights has unknown terms {sorted(unknown)}; "
+                                           f"allowed: {REWARD_TERMS}")
             for name, value in reward_weights.items():
-                weights[name] = check_real(f"reward_weights[{name!r}]", value, -1e12, 1e12,
-                                            low_open=False)
+                weights[name] = check_real(f"reward_weights[{name!r}]", value, -1e12, 1e12, low_open=False)
         burn_in = check_real("burn_in", burn_in, 0.0, 1e6, low_open=False)
         if not isinstance(terminate_on_spanning, bool):
-            raise ValueError(f"terminate_on_spanning must be a bool; got {terminate_on_spanning!r}")
+            raise InvalidArgumentError(f"terminate_on_spanning must be a bool; got {terminate_on_spanning!r}")
         if stop_stroke is not None:
             stop_stroke = check_real("stop_stroke", stop_stroke, 0.0, 1e300, low_open=False)
         if not isinstance(progress, str) or progress not in PROGRESS_MEASURES:
-            raise ValueError(f"progress must be one of {PROGRESS_MEASURES}; got {progress!r}")
+            raise InvalidArgumentError(f"progress must be one of {PROGRESS_MEASURES}; got {progress!r}")
+        if workspace is not None:
+            workspace = check_real("workspace", workspace, 0.0, 1e300, low_open=True)
+        prior = check_prior(medium_prior, base)
+        sensor_noise = check_real("sensor_noise", sensor_noise, 0.0, 1e3, low_open=False)
+        start = check_start_action(start_action)
         return cls(params=base, control=control, decision_time=decision_time,
                    history_length=history_length, K_range=K_range, v_range=v_range,
                    max_compression_per_step=max_compression_per_step,
                    reward_weights=tuple(weights[name] for name in REWARD_TERMS),
                    burn_in=burn_in, terminate_on_spanning=terminate_on_spanning,
-                   stop_stroke=stop_stroke, progress=progress)
+                   stop_stroke=stop_stroke, progress=progress, workspace=workspace, medium_prior=prior,
+                   sensor_noise=sensor_noise, start_action=start)
 
     def to_kwargs(self) -> dict[str, Any]:
         """Plain keyword arguments that ``from_kwargs`` turns back into this config."""
@@ -147,7 +161,18 @@ class TaskConfig:
                 "max_compression_per_step": self.max_compression_per_step,
                 "reward_weights": dict(zip(REWARD_TERMS, self.reward_weights)),
                 "burn_in": self.burn_in, "terminate_on_spanning": self.terminate_on_spanning,
-                "stop_stroke": self.stop_stroke, "progress": self.progress}
+                "stop_stroke": self.stop_stroke, "progress": self.progress, "workspace": self.workspace,
+                "medium_prior": None if self.medium_prior is None else
+                {name: [lo, hi] for name, lo, hi in self.medium_prior},
+                "sensor_noise": self.sensor_noise, "start_action": list(self.start_action)}
+
+    def __post_init__(self) -> None:
+        """Refuse settings whose derived scales overflow or whose decisions cannot be honoured
+        (``check_derived_scales``, ``check_decision_cost``), for every corner of the medium prior."""
+        for params in self.extreme_media():
+            check_derived_scales(self, params)
+            check_decision_cost(self, params)
+        check_workspace(self)
 
     # ---------------------------------------------------------------- derived
     @property
@@ -156,21 +181,27 @@ class TaskConfig:
 
     @property
     def obs_dim(self) -> int:
-        """Force history, mean force of the last decision, the two control settings, the stop's position."""
-        return self.history_length + 4
-
-    def __post_init__(self) -> None:
-        """Refuse settings whose derived scales overflow or whose decisions cannot be honoured
-        (``check_derived_scales``, ``check_decision_cost``); ``from_kwargs`` fills the defaults first."""
-        if self.max_compression_per_step is not None:
-            check_derived_scales(self)
-            check_decision_cost(self)
+        """The history channels of ``history_length`` decisions each, then the latest features."""
+        return obs_dim(self.history_length)
 
     @property
-    def force_scale(self) -> float:
-        """Force unit of the observation: ``0.5*k_t*(g1-f0)/k0``; a sawtooth spans about [0, 1]."""
+    def force_range(self) -> float:
+        """``(g1 - f0)*d*H*(H+1)/2 = k_t*(g1-f0)/k0``: how far the force can rise above ``F0`` (every
+        spring at its largest threshold).  Written without ``k0``, so that it is the same number, to
+        the last bit, for every medium of a prior over ``k0``."""
         p = self.params
-        return 0.5 * p.k_t * (p.theta_low + p.theta_span)
+        return p.depth_sum * (p.g1 - p.f0)
+
+    @property
+    def force_unit(self) -> float:
+        """Force unit of the observation and the reward, half the force range: a sawtooth spans about
+        [0, 1] of it.  It does not depend on ``k0``, so no prior over ``k0`` shows in it."""
+        return 0.5 * self.force_range
+
+    @property
+    def force_offset(self) -> float:
+        """``F0``, the scene's ambient force, subtracted from the force in the observation and the reward."""
+        return self.params.ambient_force
 
     @property
     def v_ref(self) -> float:
@@ -178,49 +209,143 @@ class TaskConfig:
         return self.params.v if self.params.v > 0 else 1.0
 
     @property
-    def max_normalised_force(self) -> float:
-        """Upper bound of ``(F-F0)/force_scale``: every spring at its largest threshold."""
-        p = self.params
-        return p.k_t * (p.theta_low + p.theta_span) / self.force_scale
+    def unit_length(self) -> float:
+        """``ell = v_ref*decision_time``: the reward's unit of length (cells)."""
+        return self.v_ref * self.decision_time
 
-    def config_vector(self) -> np.ndarray:
-        """The float64 constants the kernels read (indices ``C_*``)."""
+    @property
+    def max_normalised_force(self) -> float:
+        """Upper bound of ``(F-F0)/F_unit``: every spring at its largest threshold."""
+        return self.force_range / self.force_unit
+
+    def max_compression_for(self, params: DragParams) -> float:
+        """The sub-step bound of a medium: ``max_compression_per_step`` if given, else its threshold
+        window over ``SUBSTEPS_PER_WINDOW`` (its span if the thresholds are spread)."""
+        if self.max_compression_per_step is not None:
+            return self.max_compression_per_step
+        width = params.theta_span if params.theta_span > 0 else params.theta_low
+        return width / SUBSTEPS_PER_WINDOW
+
+    # ---------------------------------------------------------------- media
+    def medium_values(self, params: DragParams) -> tuple[float, ...]:
+        """The values of ``MEDIUM_FIELDS`` of a medium."""
+        return tuple(float(getattr(params, name)) for name in MEDIUM_FIELDS)
+
+    def medium_params(self, values: Any) -> DragParams:
+        """The scene with these ``MEDIUM_FIELDS`` values; ``ValueError`` if they lie outside the prior.
+
+        Without a prior the only medium is the scene itself.
+        """
+        values = np.asarray(values, dtype=np.float64).reshape(-1)
+        if values.shape != (len(MEDIUM_FIELDS),) or not np.all(np.isfinite(values)):
+            raise InvalidArgumentError(f"a medium is {len(MEDIUM_FIELDS)} finite values of {MEDIUM_FIELDS}; "
+                                       f"got {values!r}")
+        bounds = self.prior_bounds()
+        for name, value in zip(MEDIUM_FIELDS, values.tolist()):
+            lo, hi = bounds[name]
+            if not lo <= value <= hi:
+                where = "the medium prior" if self.medium_prior is not None else "the scene (no medium_prior)"
+                raise InvalidArgumentError(f"medium {name}={value!r} lies outside {where}: [{lo:g}, {hi:g}]")
+        changes = {name: float(v) for name, v in zip(MEDIUM_FIELDS, values) if float(v) != getattr(self.params, name)}
+        return self.params.replace(**changes) if changes else self.params
+
+    def prior_bounds(self) -> dict[str, tuple[float, float]]:
+        """``{field: (low, high)}`` of every medium field (the scene's value twice where nothing is drawn)."""
+        out = {name: (float(getattr(self.params, name)),) * 2 for name in MEDIUM_FIELDS}
+        for name, lo, hi in self.medium_prior or ():
+            out[name] = (lo, hi)
+        return out
+
+    def draw_medium(self, rng: np.random.Generator) -> tuple[float, ...] | None:
+        """A medium drawn from the prior (log-uniform per field) with ``rng``; None without a prior
+        (nothing is drawn, so the env's random stream is that of the fixed scene)."""
+        if self.medium_prior is None:
+            return None
+        drawn = dict(zip(MEDIUM_FIELDS, self.medium_values(self.params)))
+        for name, lo, hi in self.medium_prior:
+            drawn[name] = lo if hi == lo else float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        return tuple(drawn[name] for name in MEDIUM_FIELDS)
+
+    def extreme_media(self) -> list[DragParams]:
+        """The media at the corners of the prior (the scene alone without one): the checks' worst cases."""
+        if self.medium_prior is None:
+            return [self.params]
+        corners = [{}]
+        for name, lo, hi in self.medium_prior:
+            corners = [{**c, name: v} for c in corners for v in (lo, hi)]
+        return [self.params.replace(**c) for c in corners]
+
+    # ---------------------------------------------------------------- kernels
+    def task_record(self) -> np.ndarray:
+        """The one-element ``TASK_DTYPE`` array the kernels read (``engine/decision.py``, ``TASK_FIELDS``)."""
         p = self.params
-        c = np.zeros(CONFIG_LEN)
-        c[C_K_MIN], c[C_K_MAX] = self.K_range
-        c[C_V_MIN], c[C_V_MAX] = self.v_range
-        c[C_K_FIXED], c[C_V_FIXED] = p.K, p.v
-        c[C_DECISION_TIME] = self.decision_time
-        c[C_MAX_DU] = self.max_compression_per_step
-        c[C_FORCE_SCALE] = self.force_scale
-        # A slip D moves the stop's force by K*D; measured in force units at the scene's own K.
-        c[C_SLIP_SCALE] = p.K / self.force_scale
-        w = dict(zip(REWARD_TERMS, self.reward_weights))
-        c[C_W_FORCE], c[C_W_SLIP], c[C_W_SIZE] = w["force"], w["slip"], w["size"]
-        c[C_W_PROGRESS], c[C_W_WORK] = w["progress"], w["work"]
-        c[C_STOP_STROKE] = np.inf if self.stop_stroke is None else self.stop_stroke
-        c[C_PROGRESS_RELATIVE] = float(self.progress == "relative")
-        c[C_V_REF] = self.v_ref
-        c[C_CONTROL] = CONTROLS.index(self.control)
-        c[C_MAX_SUBSTEPS] = self.max_substeps
-        c[C_TERMINATE_SPANNING] = float(self.terminate_on_spanning)
-        c[C_K0], c[C_THETA_LOW], c[C_THETA_SPAN] = p.k0, p.theta_low, p.theta_span
-        c[C_DEPTH_SUM], c[C_F0] = p.depth_sum, p.ambient_force
-        c[C_REBASE_AT] = rebase_point(p.theta_low, p.theta_span)
-        c[C_EXACT] = float(p.exact)
-        c[C_N_SPRINGS] = p.n_springs
-        c[C_BURN_IN] = self.burn_in
-        # The engine's failure queue (engine/failure_queue.py).
-        buckets, c[C_N_BUCKETS], c[C_INV_W] = queue_parameters(p.theta_low, p.theta_span, p.n_springs)
-        c[C_BUCKETS] = float(buckets)
-        return c
+        rec = np.zeros(1, dtype=TASK_DTYPE)
+        values = {
+            "control": CONTROLS.index(self.control), "K_min": self.K_range[0], "K_max": self.K_range[1],
+            "v_min": self.v_range[0], "v_max": self.v_range[1], "K_fixed": p.K, "v_fixed": p.v,
+            "decision_time": self.decision_time, "max_substeps": self.max_substeps, "burn_in": self.burn_in,
+            "start_a0": self.start_action[0], "start_a1": self.start_action[1],
+            "force_offset": self.force_offset, "force_unit": self.force_unit,
+            "force_ceiling": self.max_normalised_force,
+            # A slip D moves the stop's force by K*D; measured in force units at the scene's own K.
+            "slip_unit": p.K / self.force_unit,
+            "unit_length": self.unit_length, "v_ref": self.v_ref, "weights": self.reward_weights,
+            "progress_relative": self.progress == "relative", "terminate_on_spanning": self.terminate_on_spanning,
+            "stop_stroke": math.inf if self.stop_stroke is None else self.stop_stroke,
+            "workspace": math.inf if self.workspace is None else self.workspace,
+            "sensor_noise": self.sensor_noise,
+        }
+        missing = set(TASK_DTYPE.names) - set(values)
+        assert not missing, missing
+        for name, value in values.items():
+            rec[name] = value
+        return rec
+
+
+def check_prior(prior: Any, base: DragParams) -> tuple[tuple[str, float, float], ...] | None:
+    """``medium_prior`` as ``((field, low, high), ...)`` in ``MEDIUM_FIELDS`` order; ``InvalidArgumentError``
+    for an unknown field or a non-positive, inverted or absurdly wide range."""
+    if prior is None:
+        return None
+    if not isinstance(prior, dict) or not prior:
+        raise InvalidArgumentError(f"medium_prior must be None or a non-empty dict {{field: (low, high)}} with "
+                                   f"fields from {MEDIUM_FIELDS}; got {prior!r}")
+    unknown = set(prior) - set(MEDIUM_FIELDS)
+    if unknown:
+        raise InvalidArgumentError(f"medium_prior has unknown fields {sorted(unknown)}; allowed: {MEDIUM_FIELDS}")
+    out = []
+    for name in MEDIUM_FIELDS:
+        if name not in prior:
+            continue
+        lo, hi = check_range(f"medium_prior[{name!r}]", prior[name], 0.0, 1e15, open_low=True)
+        if hi / lo > MAX_PRIOR_RATIO:
+            raise InvalidArgumentError(f"medium_prior[{name!r}] spans {hi / lo:.3g}x, more than {MAX_PRIOR_RATIO:g}x")
+        for value in (lo, hi):
+            try:
+                base.replace(**{name: value})
+            except ValueError as err:
+                raise InvalidArgumentError(f"medium_prior[{name!r}]: the medium {name}={value!r} is not valid: "
+                                           f"{err}") from None
+        out.append((name, lo, hi))
+    return tuple(out)
+
+
+def check_start_action(value: Any) -> tuple[float, float]:
+    """``start_action`` as a pair in [-1, 1] (a single number sets both components)."""
+    if isinstance(value, (tuple, list)):
+        if len(value) not in (1, 2):
+            raise InvalidArgumentError(f"start_action must be a number or 1-2 numbers in [-1, 1]; got {value!r}")
+        values = [check_real(f"start_action[{i}]", x, -1.0, 1.0, low_open=False) for i, x in enumerate(value)]
+        return (values[0], values[-1])
+    a = check_real("start_action", value, -1.0, 1.0, low_open=False)
+    return (a, a)
 
 
 # ------------------------------------------------------------------ derived-scale validation
 #: Largest ratio ``K_range[1]/K_range[0]`` and largest progress term ``v/v_ref``:
 #: their logarithms and squares stay finite.
 MAX_RATIO = 1e100
-#: Largest slip of one sub-step in force units, ``K_lo*D/force_scale`` with the
+#: Largest slip of one sub-step in force units, ``K_lo*D/force_unit`` with the
 #: scene's ``K`` (the slip term squares it and sums it over up to 1e9 sub-steps).
 MAX_NORMALISED_SLIP = 1e50
 #: Refuse settings whose decision is estimated to reset more springs than this.  The
@@ -228,7 +353,7 @@ MAX_NORMALISED_SLIP = 1e50
 #: time units per decision), and a decision costs about 75 ns per counted reset: the
 #: bound is about 5 s per decision.
 MAX_RESETS_PER_DECISION = 1e8
-#: Same for ``reset()``: burn-in plus ``history_length`` neutral decisions (about 45 s).
+#: Same for ``reset()``: burn-in plus ``history_length`` decisions at the start action (about 45 s).
 MAX_RESETS_PER_RESET = 1e9
 #: Cost per estimated reset used in the messages (an upper figure).
 NS_PER_RESET = 50.0
@@ -244,90 +369,110 @@ def control_bounds(config: TaskConfig) -> tuple[float, float, float, float]:
     return K_lo, K_hi, v_lo, v_hi
 
 
-def loading_per_decision(config: TaskConfig, K: float, v: float) -> float:
+def start_controls(config: TaskConfig) -> tuple[float, float]:
+    """``(K, v)`` of the start action (burn-in and history fill), as ``decision.controls_from_action`` maps it."""
+    K_lo, K_hi, v_lo, v_hi = control_bounds(config)
+    a0, a1 = config.start_action
+    a_v = a1 if config.control == "both" else a0
+    return K_lo * (K_hi / K_lo) ** ((a0 + 1.0) / 2.0), v_lo + (v_hi - v_lo) * (a_v + 1.0) / 2.0
+
+
+def loading_per_decision(config: TaskConfig, params: DragParams, K: float, v: float) -> float:
     """Compression of one decision at ``(K, v)``: ``K*v*decision_time/(k_t+K)`` (eq. 3: ``/k_t``)."""
-    p = config.params
-    return float(loading_compression.py_func(K, v, config.decision_time, p.k_t, p.exact))  # as plain Python
+    return params.compression_per_step(K, v, config.decision_time)
 
 
-def estimated_resets(config: TaskConfig, K: float, v: float) -> float:
-    """Estimated spring resets of one decision at ``(K, v)``.
-
-    About 2N resets per sawtooth cycle and a cycle per loading of the mean failure
-    compression (4N per mean compression leaves a margin), and never more than N
-    per sub-step.
-    """
-    p = config.params
-    loading = loading_per_decision(config, K, v)
-    n_sub = max(1.0, math.ceil(loading / config.max_compression_per_step))
-    mean_theta = p.theta_low + 0.5 * p.theta_span
-    return min(n_sub * p.n_springs, 4.0 * p.n_springs * loading / mean_theta)
+def decision_resets(config: TaskConfig, params: DragParams, K: float, v: float) -> float:
+    """Estimated spring resets of one decision at ``(K, v)`` in the medium ``params``
+    (``simulator.estimated_resets`` over the decision's loading and sub-steps)."""
+    loading = loading_per_decision(config, params, K, v)
+    n_sub = max(1.0, math.ceil(loading / config.max_compression_for(params)))
+    return estimated_resets(params, loading, n_sub)
 
 
-def check_derived_scales(config: TaskConfig) -> None:
+def check_derived_scales(config: TaskConfig, params: DragParams) -> None:
     """``ValueError`` unless the observation and reward scales are finite and their terms bounded."""
-    p = config.params
+    p = params
     K_lo, K_hi, v_lo, v_hi = control_bounds(config)
     names = f"g1={p.g1!r}, f0={p.f0!r}, d={p.d}, H={p.H}"
-    scale = check_scale("force_scale = (g1 - f0)*d*H*(H+1)/4", config.force_scale, names)
+    unit = check_scale("force_unit = (g1 - f0)*d*H*(H+1)/4", config.force_unit, names)
+    check_scale("force_range = (g1 - f0)*d*H*(H+1)/2", config.force_range, names)
     check_scale("max_normalised_force", config.max_normalised_force, names)
-    check_scale("the slip scale K/force_scale", p.K / scale, f"K={p.K!r}, {names}")
+    check_scale("the slip unit K/force_unit", p.K / unit, f"K={p.K!r}, {names}")
     check_scale("K_range[1]/K_range[0]", K_hi / K_lo, f"K_range={config.K_range!r}", low=1.0, high=MAX_RATIO)
     check_scale("the progress term v/v_ref (v_ref: the scene's v, or 1 if 0)", v_hi / config.v_ref,
                 f"v_range={config.v_range!r}, v={p.v!r}", low=0.0, high=MAX_RATIO)
     # A sub-step compresses at most du: springs hold at most W + du, the slip is at most k_t*(W+du)/K.
-    du = min(config.max_compression_per_step, loading_per_decision(config, K_hi, v_hi))
+    max_du = config.max_compression_for(p)
+    du = min(max_du, loading_per_decision(config, p, K_hi, v_hi))
     window = p.theta_low + p.theta_span
     slip = p.k_t * (window + du) / K_lo
-    check_scale("the largest slip of a sub-step in force units, k_t*((g1-f0)/k0 + dU)/K_min * K/force_scale",
-                slip * p.K / scale, f"K_min={K_lo!r}, K={p.K!r}, max_compression_per_step="
-                f"{config.max_compression_per_step!r}, {names}", low=0.0, high=MAX_NORMALISED_SLIP)
-    burn_steps = (config.burn_in + 1.0) * window / config.max_compression_per_step
+    check_scale("the largest slip of a sub-step in force units, k_t*((g1-f0)/k0 + dU)/K_min * K/force_unit",
+                slip * p.K / unit, f"K_min={K_lo!r}, K={p.K!r}, max_compression_per_step={max_du!r}, k0={p.k0!r}, "
+                f"{names}", low=0.0, high=MAX_NORMALISED_SLIP)
+    burn_steps = (config.burn_in + 1.0) * window / max_du
     if not burn_steps <= MAX_BURN_IN_STEPS:
-        raise ValueError(f"burn-in needs (burn_in + 1)*(g1-f0)/k0/max_compression_per_step = {burn_steps:.3g} "
-                         f"sub-steps, more than {MAX_BURN_IN_STEPS:.3g}; raise max_compression_per_step "
-                         f"(got {config.max_compression_per_step!r}) or lower burn_in")
+        raise InvalidArgumentError(
+            f"burn-in needs (burn_in + 1)*(g1-f0)/k0/max_compression_per_step = {burn_steps:.3g} sub-steps, more "
+            f"than {MAX_BURN_IN_STEPS:.3g}; raise max_compression_per_step (got {max_du!r}) or lower burn_in")
 
 
-def check_decision_cost(config: TaskConfig) -> None:
+def check_decision_cost(config: TaskConfig, params: DragParams) -> None:
     """``ValueError`` if a decision cannot keep its sub-step guarantee or would take too long.
 
     * The largest compression of one decision, ``K_max*v_max*decision_time/(k_t+K_max)``
-      (eq. 3: ``/k_t``), divided by ``max_compression_per_step`` must be at most
-      ``max_substeps``: otherwise ``plan_decision`` would cap the sub-steps and
-      ``dU`` would exceed ``max_compression_per_step``.
+      (eq. 3: ``/k_t``), divided by the sub-step bound must be at most ``max_substeps``:
+      otherwise ``plan_decision`` would cap the sub-steps and ``dU`` would exceed the bound.
     * The estimated spring resets of the most expensive decision must be at most
       ``MAX_RESETS_PER_DECISION``, and those of ``reset()`` at most ``MAX_RESETS_PER_RESET``.
     """
-    p = config.params
+    p = params
     K_lo, K_hi, v_lo, v_hi = control_bounds(config)
-    loading = loading_per_decision(config, K_hi, v_hi)
-    needed = loading / config.max_compression_per_step
+    max_du = config.max_compression_for(p)
+    loading = loading_per_decision(config, p, K_hi, v_hi)
+    needed = loading / max_du
     if not needed <= config.max_substeps:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"a decision needs {needed:.3g} sub-steps to keep dU <= max_compression_per_step: the largest "
             f"compression per decision K_max*v_max*decision_time/({'k_t+K_max' if p.exact else 'k_t'}) = "
             f"{loading:.3g} (K_max={K_hi!r}, v_max={v_hi!r}, decision_time={config.decision_time!r}, "
-            f"k_t={p.k_t:.3g}) over max_compression_per_step={config.max_compression_per_step!r} must be at "
-            f"most max_substeps={config.max_substeps}; lower decision_time, K_range[1] or v_range[1], or "
-            f"raise max_compression_per_step (default (g1-g0)/k0/4000)")
-    resets = estimated_resets(config, K_hi, v_hi)
+            f"k_t={p.k_t:.3g}) over max_compression_per_step={max_du!r} must be at most "
+            f"max_substeps={config.max_substeps}; lower decision_time, K_range[1] or v_range[1], or raise "
+            f"max_compression_per_step (default (g1-g0)/k0/{SUBSTEPS_PER_WINDOW:g})")
+    resets = decision_resets(config, p, K_hi, v_hi)
     if not resets <= MAX_RESETS_PER_DECISION:
-        raise ValueError(
-            f"a decision at K_max={K_hi!r}, v_max={v_hi!r} is estimated to reset {resets:.3g} springs (about "
-            f"{resets * NS_PER_RESET * 1e-9:.3g} s at {NS_PER_RESET:g} ns each), more than "
+        raise InvalidArgumentError(
+            f"a decision at K_max={K_hi!r}, v_max={v_hi!r} (k0={p.k0!r}) is estimated to reset {resets:.3g} springs "
+            f"(about {resets * NS_PER_RESET * 1e-9:.3g} s at {NS_PER_RESET:g} ns each), more than "
             f"{MAX_RESETS_PER_DECISION:.0e}; lower decision_time (got {config.decision_time!r}), K_range[1], "
             f"v_range[1] or the number of springs d*H={p.n_springs}")
-    # reset(): burn-in over (burn_in + 1) widths at the neutral K, then history_length neutral decisions.
-    K_mid = K_lo * (K_hi / K_lo) ** 0.5 if config.control in ("stiffness", "both") else p.K
-    v_mid = 0.5 * (v_lo + v_hi) if config.control in ("velocity", "both") else p.v
-    mean_theta = p.theta_low + 0.5 * p.theta_span
+    # reset(): burn-in over (burn_in + 1) windows at the start K, then history_length decisions.
+    K_start, v_start = start_controls(config)
     window = p.theta_low + p.theta_span
-    burn = 4.0 * p.n_springs * (config.burn_in + 1.0) * window / mean_theta
-    resets = burn + config.history_length * estimated_resets(config, K_mid, v_mid)
+    burn = estimated_resets(p, (config.burn_in + 1.0) * window, math.inf)
+    resets = burn + config.history_length * decision_resets(config, p, K_start, v_start)
     if not resets <= MAX_RESETS_PER_RESET:
-        raise ValueError(
+        raise InvalidArgumentError(
             f"reset() (burn_in={config.burn_in!r} widths, then history_length={config.history_length} "
-            f"decisions at the neutral action) is estimated to reset {resets:.3g} springs (about "
+            f"decisions at the start action) is estimated to reset {resets:.3g} springs (about "
             f"{resets * NS_PER_RESET * 1e-9:.3g} s), more than {MAX_RESETS_PER_RESET:.0e}; lower burn_in, "
             f"history_length, decision_time or d*H={p.n_springs}")
+
+
+def check_workspace(config: TaskConfig) -> None:
+    """``ValueError`` if the workspace cannot hold the scene's own stick-slip at the softest holder.
+
+    At a constant ``K`` the cylinder sits ``(F - F_home)/K`` from home and ``F`` stays within
+    ``[F0, F0 + k_t*(g1-f0)/k0]``, so a workspace of at least ``k_t*(g1-f0)/(k0*K_min)`` is never left
+    by a constant holder; a smaller one could end an episode whatever the agent does.
+    """
+    if config.workspace is None:
+        return
+    K_lo = control_bounds(config)[0]
+    p = config.params
+    swing = p.k_t * (p.theta_low + p.theta_span) / K_lo
+    if config.workspace < swing:
+        raise InvalidArgumentError(
+            f"workspace={config.workspace!r} cells cannot hold the scene's stick-slip at the softest holder: the "
+            f"cylinder swings up to k_t*(g1-f0)/(k0*K_min) = {swing:.4g} cells at K_min={K_lo!r}; use a workspace "
+            f"of at least {swing:.4g} or raise K_range[0]")

@@ -2,106 +2,31 @@
 
 from __future__ import annotations
 
-import math
-import numbers
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from .._extras import require
 from ..engine import batch
 from ..engine.rng import seed_key
+from ..engine.state import read_env_state
 from ..errors import InvalidArgumentError
-from .config import REWARD_TERMS, TaskConfig
+from .common import (
+    check_action,
+    check_options,
+    check_seed,
+    make_spaces,
+    medium_option,
+    reset_info,
+    restore_generator,
+    step_info,
+)
+from .config import TaskConfig
 
 RENDER_MODES = ("human", "rgb_array", "ansi")
 ENV_STATE_FORMAT = "jam_env.JamDragEnv"
 ENV_STATE_VERSION = 1
-
-
-def make_spaces(config: TaskConfig) -> tuple[spaces.Box, spaces.Box]:
-    """Single-env action and observation spaces for ``config``."""
-    action_space = spaces.Box(-1.0, 1.0, shape=(config.action_dim,), dtype=np.float32)
-    length = config.history_length
-    low = np.zeros(config.obs_dim, dtype=np.float32)
-    high = np.full(config.obs_dim, config.max_normalised_force, dtype=np.float32)
-    low[length + 1:] = -1.0
-    high[length + 1:] = 1.0
-    return action_space, spaces.Box(low, high, dtype=np.float32)
-
-
-def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
-    """The action as float64 of ``shape``; ``ValueError`` for NaN/inf or a wrong shape/dtype.
-
-    Any real dtype is accepted (and cast to float64).  Besides the exact ``shape``, only
-    the unambiguous spellings of a one-dimensional control are accepted: a scalar for
-    shape ``(1,)`` and a 1-d array of ``n`` actions for shape ``(n, 1)``.
-    """
-    if type(action) is np.ndarray and action.shape == shape and action.dtype in _FAST_DTYPES:
-        # The common cases, with as few numpy calls as possible.
-        if len(shape) == 1:
-            if all(map(math.isfinite, action.tolist())):
-                return action
-        else:
-            array = np.ascontiguousarray(action, dtype=np.float64)
-            if np.isfinite(array).all():
-                return array if array.flags.writeable else array.copy()
-    array = np.asarray(action)
-    if array.dtype.kind not in "fiu" or array.dtype == np.bool_:
-        raise ValueError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
-    if array.shape != shape:
-        if (shape == (1,) and array.ndim == 0) or (len(shape) == 2 and shape[1] == 1
-                                                  and array.shape == shape[:1]):
-            array = array.reshape(shape)
-        else:
-            raise ValueError(f"{name} must have shape {shape}; got {array.shape}")
-    array = np.ascontiguousarray(array, dtype=np.float64)
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite (NaN and inf are refused); got {array!r}")
-    # One compiled kernel for every input: numba specialises on layout and on read-only arrays.
-    return array if array.flags.writeable else array.copy()
-
-
-_FAST_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
-
-
-def check_seed(seed: Any, name: str = "seed") -> int | None:
-    """``seed`` as a non-negative int or None; ``ValueError`` naming ``name`` otherwise (bools refused)."""
-    if seed is None:
-        return None
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
-        raise InvalidArgumentError(f"{name} must be None or a non-negative int; got {seed!r} of type "
-                                   f"{type(seed).__name__}")
-    if seed < 0:
-        raise ValueError(f"{name} must be None or a non-negative int; got {seed!r}")
-    return int(seed)
-
-
-def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]:
-    """``options`` as a dict (None: empty); ``ValueError`` for another type or unknown keys."""
-    if options is None:
-        return {}
-    if not isinstance(options, dict):
-        raise InvalidArgumentError(f"options must be None or a dict; got {options!r} of type "
-                                   f"{type(options).__name__}")
-    unknown = [key for key in options if key not in allowed]
-    if unknown:
-        raise ValueError(f"options has unknown keys {unknown!r}; allowed: {list(allowed)}")
-    return options
-
-
-#: Keys of the info dict returned by ``reset`` (a ``step`` info holds these and more).
-RESET_INFO_KEYS = ("force", "K", "v")
-
-def step_info(b: batch.DragBatch, e: int) -> dict[str, Any]:
-    """The info dict of env ``e`` after a decision (plain Python floats)."""
-    out = b.out[e].tolist()
-    info = {name: out[slot] for name, slot in batch.OUT_INFO}
-    info["substeps"] = int(info["substeps"])
-    info["reward_terms"] = dict(zip(REWARD_TERMS, b.terms[e].tolist()))
-    return info
 
 
 class JamDragEnv(gym.Env):
@@ -260,26 +185,34 @@ class JamDragEnv(gym.Env):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start an episode; ``options`` must be None or empty (the env has no reset options)."""
+        """Start an episode.
+
+        ``options`` may hold ``"medium"``: ``{field: value}`` fixes this episode's medium (inside the
+        prior; e.g. ``{"medium": {"k0": 1.0}}``) instead of drawing it.  With a medium fixed, the
+        episode is the one the fixed-scene env of that medium plays from the same seed.
+        """
         seed = check_seed(seed)
-        check_options(options)
+        options = check_options(options, ("medium",))
+        fixed = medium_option(self.config, options)
         super().reset(seed=seed)
         b = self._batch
         b.keys[0] = np.uint64(seed_key(np.uint64(int(self.np_random.integers(0, 2**63)))))
         phase = float(self.np_random.random())
-        batch.single_reset(b.fbuf, b.ibuf, b.jdepth, b.keys[0], b.cfg, phase, b.hist, b.obs, b.terms, b.out)
+        medium = fixed if fixed is not None else self.config.draw_medium(self.np_random)
+        if medium is not None:
+            b.set_medium(0, medium)
+        b.reset_single(phase)
         self._has_reset = True
         if self._renderer is not None:
             self._renderer.reset(b, 0)
-        return b.obs[0].copy(), self._reset_info()
+        return b.obs[0].copy(), reset_info(b, 0)
 
     def step(self, action):
         if not self._has_reset:
             raise RuntimeError("JamDragEnv.step() called before reset(); call reset() first")
         a = check_action(action, self._action_shape).tolist()
         b = self._batch
-        reward, terminated = batch.single_step(b.fbuf, b.ibuf, b.jdepth, b.keys[0], b.cfg, a[0],
-                                               a[1] if len(a) > 1 else 0.0, b.hist, b.obs, b.terms, b.out)
+        reward, terminated = b.step_single(a[0], a[1] if len(a) > 1 else 0.0)
         if self._renderer is not None:
             self._renderer.record(b, 0)
             if self.render_mode == "human":
@@ -303,10 +236,6 @@ class JamDragEnv(gym.Env):
             self._renderer.close()
 
     # ------------------------------------------------------------ helpers
-    def _reset_info(self) -> dict[str, Any]:
-        b = self._batch
-        return {"force": b.force(0), "K": float(b.out[0, batch.OUT_K]), "v": float(b.out[0, batch.OUT_V])}
-
     @property
     def force(self) -> float:
         """Current drag force ``F``."""
@@ -351,7 +280,7 @@ class JamDragEnv(gym.Env):
     @classmethod
     def from_state(cls, state: Any) -> JamDragEnv:
         """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
-        b, has_reset = batch.read_env_state(state, ENV_STATE_FORMAT, ENV_STATE_VERSION)
+        b, has_reset = read_env_state(state, ENV_STATE_FORMAT, ENV_STATE_VERSION)
         if b.num_envs != 1:
             raise ValueError("state['batch'] must hold exactly one environment")
         env = cls(render_mode=state.get("render_mode"), **b.config.to_kwargs())
@@ -374,18 +303,3 @@ class JamDragEnv(gym.Env):
         spec = state.pop("spec", None)
         self.__dict__.update(JamDragEnv.from_state(state).__dict__)
         self.spec = spec
-
-
-def restore_generator(state: Any) -> np.random.Generator | None:
-    """A numpy ``Generator`` from ``bit_generator.state`` (None stays None)."""
-    if state is None:
-        return None
-    if not isinstance(state, dict) or state.get("bit_generator") not in ("PCG64", "PCG64DXSM", "MT19937",
-                                                                            "Philox", "SFC64"):
-        raise ValueError("state['np_random'] must be a numpy bit-generator state")
-    rng = np.random.Generator(getattr(np.random, state["bit_generator"])())
-    try:
-        rng.bit_generator.state = state
-    except (TypeError, ValueError, KeyError, OverflowError) as err:
-        raise ValueError(f"state['np_random'] is not a valid generator state: {err}") from None
-    return rng

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..engine import batch
 from ..engine.kernels_common import STAT_AVALANCHES, STAT_RESETS, STAT_SLIP_MAX, STAT_SPANNING
+from ..engine.observation import Channel
 
 WIDTH, HEIGHT = 480, 320
 TRACE_HEIGHT = 200
@@ -26,12 +27,12 @@ class Renderer:
         self._figure = None
 
     def reset(self, b: batch.DragBatch, e: int) -> None:
-        self.forces = list(b.hist[e])
+        self.forces = list(b.hist[e, Channel.force])
         self.spanning = [False] * len(self.forces)
 
     def record(self, b: batch.DragBatch, e: int) -> None:
-        self.forces.append(float(b.hist[e, -1]))
-        self.spanning.append(bool(b.out[e, batch.OUT_STATS + STAT_SPANNING] > 0))
+        self.forces.append(float(b.hist[e, Channel.force, -1]))
+        self.spanning.append(bool(b.out["stats"][e, STAT_SPANNING] > 0))
         del self.forces[:-HISTORY], self.spanning[:-HISTORY]
 
     def frame(self, b: batch.DragBatch, e: int) -> np.ndarray:
@@ -63,9 +64,9 @@ class Renderer:
 
     def text(self, b: batch.DragBatch, e: int) -> str:
         out = b.out[e]
-        stats = out[batch.OUT_STATS:]
-        return (f"F={out[batch.OUT_FORCE]:.6g} (norm {b.hist[e, -1]:.3f}) K={out[batch.OUT_K]:.4g} "
-                f"v={out[batch.OUT_V]:.4g} avalanches={int(stats[STAT_AVALANCHES])} resets={int(stats[STAT_RESETS])} "
+        stats = out["stats"]
+        return (f"F={out['force']:.6g} (norm {b.hist[e, Channel.force, -1]:.3f}) K={out['K']:.4g} "
+                f"v={out['v']:.4g} avalanches={int(stats[STAT_AVALANCHES])} resets={int(stats[STAT_RESETS])} "
                 f"spanning={int(stats[STAT_SPANNING])} max_slip={stats[STAT_SLIP_MAX]:.4g}")
 
     def show(self, frame: np.ndarray) -> None:

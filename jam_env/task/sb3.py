@@ -41,7 +41,7 @@ except ImportError:
     raise
 
 from ..errors import InvalidArgumentError, unexpected_keyword
-from .env import RESET_INFO_KEYS, check_options
+from .common import RESET_INFO_KEYS, check_options
 from .vector import JamDragVectorEnv
 
 #: Attributes with one value per sub-environment: ``name -> (vector env, index) -> value``.

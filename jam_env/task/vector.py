@@ -13,10 +13,21 @@ from gymnasium.vector.utils import batch_space
 
 from ..engine import batch
 from ..engine.rng import seed_key
+from ..engine.state import MAX_COUNTER, read_env_state
 from ..errors import InvalidArgumentError
 from ..validation import check_int as _check_int
-from .config import REWARD_TERMS, TaskConfig
-from .env import RESET_INFO_KEYS, check_action, check_options, check_seed, make_spaces, restore_generator
+from .common import (
+    INFO_KEYS,
+    RESET_INFO_KEYS,
+    check_action,
+    check_options,
+    check_seed,
+    info_rows,
+    make_spaces,
+    medium_option,
+    restore_generator,
+)
+from .config import TaskConfig
 from .kernel_choice import (
     MIN_PARALLEL_ENVS,
     AdaptiveKernel,
@@ -126,7 +137,8 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
         Every argument is checked before anything changes (``ValueError`` naming it).
         """
-        options = check_options(options, ("reset_mask",))
+        options = check_options(options, ("reset_mask", "medium"))
+        fixed = medium_option(self.config, options)
         mask = np.ones(self.num_envs, dtype=np.bool_)
         if "reset_mask" in options:
             mask = options["reset_mask"]
@@ -139,7 +151,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP))
+        self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
         self._elapsed[mask] = 0
         self._autoreset = self._autoreset & ~mask
         self._has_reset = True
@@ -234,7 +246,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
     @classmethod
     def from_state(cls, state: Any) -> JamDragVectorEnv:
         """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
-        b, has_reset = batch.read_env_state(state, VECTOR_STATE_FORMAT, VECTOR_STATE_VERSION)
+        b, has_reset = read_env_state(state, VECTOR_STATE_FORMAT, VECTOR_STATE_VERSION)
         try:
             venv = cls(b.num_envs, max_episode_steps=state.get("max_episode_steps"),
                        render_mode=state.get("render_mode"), parallel=state.get("parallel"),
@@ -248,7 +260,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             if not isinstance(value, np.ndarray) or value.shape != (b.num_envs,) or value.dtype != dtype:
                 raise ValueError(f"state[{name!r}] must be a {np.dtype(dtype)} array of shape ({b.num_envs},)")
             setattr(venv, f"_{name}", value.copy())
-        limit = batch.MAX_COUNTER if venv.max_episode_steps is None else venv.max_episode_steps
+        limit = MAX_COUNTER if venv.max_episode_steps is None else venv.max_episode_steps
         if np.any(venv._elapsed < 0) or np.any(venv._elapsed > limit):
             raise ValueError(f"state['elapsed'] must lie in [0, {limit}] (max_episode_steps)")
         rngs = state.get("np_random")
@@ -297,10 +309,13 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             infos[key][~mask] = 0
         return infos
 
-    def _run(self, actions: np.ndarray, mode: np.ndarray) -> None:
+    def _run(self, actions: np.ndarray, mode: np.ndarray, fixed_medium: tuple[float, ...] | None = None) -> None:
         """Run the batch kernel; ``mode[e]`` is ``MODE_SKIP``, ``MODE_STEP`` or ``MODE_RESET``.
 
-        ``self._step_modes`` (every sub-env steps) is the common case: nothing to seed or reset.
+        A sub-env that resets draws its key, its sawtooth phase and (with a prior) its medium from
+        its own generator, in that order, as ``JamDragEnv.reset`` does; ``fixed_medium`` replaces
+        the medium draw.  ``self._step_modes`` (every sub-env steps) is the common case: nothing
+        to seed or reset.
         """
         b = self._batch
         plain_step = mode is self._step_modes
@@ -312,8 +327,10 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 rng = self._rngs[e]
                 b.keys[e] = np.uint64(seed_key(np.uint64(int(rng.integers(0, 2**63)))))
                 phases[e] = rng.random()
-        args = (b.fbuf, b.ibuf, b.jdepth, b.keys, b.cfg, actions, mode, phases, b.hist, b.obs, b.rewards,
-                b.terms, b.out, b.terminated)
+                medium = fixed_medium if fixed_medium is not None else self.config.draw_medium(rng)
+                if medium is not None:
+                    b.set_medium(e, medium)
+        args = b.kernel_args(actions, mode, phases)
         if isinstance(self._kernel, AdaptiveKernel):
             self._kernel(*args, comparable=plain_step)  # only plain steps are timed: a reset costs many steps
         else:
@@ -325,26 +342,19 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 self._renderers[e].record(b, e)
 
     def _infos(self, mask: np.ndarray) -> dict[str, np.ndarray]:
-        # Every value is a row of one fresh array per kind (outputs, reward terms, masks), not a
-        # copy per key: a handful of numpy calls per step instead of about sixty (the Python part
-        # of a step bounds what the parallel kernel can gain).
-        b = self._batch
-        out_rows = b.out.T.copy()
-        values = [out_rows[slot] for slot in _INFO_SLOTS]
+        # Every value is a row of one fresh array (the info table, transposed) and every mask a row of
+        # another: a handful of numpy calls per step instead of one per key (the Python part of a step
+        # bounds what the parallel kernel can gain).
+        values = list(info_rows(self._batch).T.copy())
         values[_SUBSTEPS_AT] = values[_SUBSTEPS_AT].astype(np.int64)
-        values[_TERMS_AT:_TERMS_AT] = b.terms.T.copy()
-        infos = dict(zip(_INFO_KEYS, values))
-        infos.update(zip(_MASK_KEYS, np.repeat(mask[None, :], len(_INFO_KEYS), axis=0)))
+        infos = dict(zip(INFO_KEYS, values))
+        infos.update(zip(_MASK_KEYS, np.repeat(mask[None, :], len(INFO_KEYS), axis=0)))
         return infos
 
 
-_INFO_SLOTS = tuple(slot for _, slot in batch.OUT_INFO)
-_OUT_KEYS = tuple(name for name, _ in batch.OUT_INFO)
-_SUBSTEPS_AT = _OUT_KEYS.index("substeps")
-_TERMS_AT = _OUT_KEYS.index(batch.MOTION_INFO[-1][0]) + 1  # the reward terms follow the motion keys
-#: Every info key in order, then their masks ``_<key>``.
-_INFO_KEYS = (*_OUT_KEYS[:_TERMS_AT], *(f"reward_{term}" for term in REWARD_TERMS), *_OUT_KEYS[_TERMS_AT:])
-_MASK_KEYS = tuple(f"_{key}" for key in _INFO_KEYS)
+_SUBSTEPS_AT = INFO_KEYS.index("substeps")
+#: The mask of every info key, ``_<key>``.
+_MASK_KEYS = tuple(f"_{key}" for key in INFO_KEYS)
 
 
 def modes(mask: np.ndarray, where_true: int, where_false: int) -> np.ndarray:

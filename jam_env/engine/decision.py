@@ -1,0 +1,312 @@
+"""The compiled decision: action -> holder -> resolved loading -> engine -> observation and reward.
+
+One decision (``env_decision``) maps the action to ``(K, v)``, applies the holder (the stop's
+stroke), picks the number of sub-steps that resolves the loading, runs the event-driven engine
+(``fast.fast_run``) on the sub-environment's row and turns its statistics into what the decision
+moved (``OUT_FIELDS``), the reward terms (``reward.py``) and the observation
+(``observation.py``).  The single environment is a batch of one, so ``make`` and ``make_vec``
+produce the same trajectories bit for bit.
+
+The kernels read three typed records (numpy structured scalars, fields by name):
+
+* ``task`` (``TASK_DTYPE``): the task's settings, one per batch, built by ``TaskConfig.task_record``;
+* ``media[e]`` (``medium.MEDIUM_DTYPE``): sub-environment ``e``'s medium (``medium.medium_record``);
+* ``out[e]`` (``OUT_DTYPE``): what ``e``'s last decision did, and the holder's state it carries on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit, prange
+
+from . import fast
+from .jit import INLINE_KERNEL, KERNEL
+from .kernels_common import (
+    STAT_FORCE_DROP_SUM,
+    STAT_FORCE_MAX,
+    STAT_FORCE_SUM,
+    STAT_SLIP_SUM,
+    STAT_SLIP_WORK,
+    STAT_SPANNING,
+    STAT_STEPS,
+    STATS_LEN,
+    loading_compression,
+)
+from .observation import Channel, linear_feature, log_feature, normalised_force, push_history, write_obs
+from .reward import N_TERMS, reward_terms
+from .rng import normal_pair
+from .rows import env_rows
+
+CONTROL_STIFFNESS, CONTROL_VELOCITY, CONTROL_BOTH = 0, 1, 2
+
+#: The task record: name, type (and shape), meaning.  ``TaskConfig.task_record`` fills it.
+TASK_FIELDS: tuple[tuple, ...] = (
+    ("control", np.int64, "0 stiffness, 1 velocity, 2 both (index in task.CONTROLS)"),
+    ("K_min", np.float64, "K_range[0]"), ("K_max", np.float64, "K_range[1]"),
+    ("v_min", np.float64, "v_range[0]"), ("v_max", np.float64, "v_range[1]"),
+    ("K_fixed", np.float64, "the scene's K, when the action does not set it"),
+    ("v_fixed", np.float64, "the scene's v, when the action does not set it"),
+    ("decision_time", np.float64, "time units per decision"),
+    ("max_substeps", np.int64, "the most sub-steps of one decision"),
+    ("burn_in", np.float64, "threshold widths of loading before an episode"),
+    ("start_a0", np.float64, "action (first component) of the burn-in and the history fill"),
+    ("start_a1", np.float64, "action (second component) of the burn-in and the history fill"),
+    ("force_offset", np.float64, "F0 of the observation and reward: the scene's ambient force"),
+    ("force_unit", np.float64, "F_unit: the observation's force unit, 0.5*k_t*(g1 - f0)/k0 of the scene"),
+    ("force_ceiling", np.float64, "the largest normalised force, k_t*(g1 - f0)/k0/F_unit"),
+    ("slip_unit", np.float64, "K_scene/F_unit: a slip D counts as the force K_scene*D"),
+    ("unit_length", np.float64, "ell = v_ref*decision_time, the reward's unit of length (cells)"),
+    ("v_ref", np.float64, "the scene's v, or 1 if 0"),
+    ("weights", np.float64, (N_TERMS,), "reward weights in the order of reward.REWARD_TERMS"),
+    ("progress_relative", np.bool_, "progress counts the relative advance (else the medium's own)"),
+    ("terminate_on_spanning", np.bool_, "terminate at the first system-spanning avalanche"),
+    ("stop_stroke", np.float64, "how far the stop may move from home (cells; inf: unlimited)"),
+    ("workspace", np.float64, "how far the cylinder may move from home before the episode ends (cells; inf)"),
+    ("sensor_noise", np.float64, "standard deviation of the force sensor's noise (normalised force units)"),
+)
+TASK_DTYPE = np.dtype([(f[0], f[1]) if len(f) == 3 else (f[0], f[1], f[2]) for f in TASK_FIELDS], align=True)
+
+#: What a decision did, one float per field (``info[name]``), then the engine's statistics
+#: (``info["avalanche_<stat>"]``, ``kernels_common.STAT_NAMES``).  ``K`` and ``stop_position``
+#: carry the holder's state into the next decision, ``cylinder_position`` the cylinder's.
+OUT_FIELDS: tuple[tuple[str, str], ...] = (
+    ("force", "the drag force F at the end of the decision (force units)"),
+    ("mean_force", "its time average over the decision"),
+    ("K", "the stiffness applied (after the stroke limit)"),
+    ("v", "the velocity applied"),
+    ("substeps", "sub-steps the decision was resolved into"),
+    ("relative_advance", "the medium's advance relative to the cylinder: loading compression plus slips (cells)"),
+    ("work", "the drag work integral F dx over the relative advance (force x cells)"),
+    ("stop_displacement", "the stop's move caused by this decision's change of K (cells)"),
+    ("stop_position", "the stop's position from home (cells)"),
+    ("cylinder_displacement", "the cylinder's move with the medium during the decision, v*T - relative advance "
+                              "(cells)"),
+    ("cylinder_position", "the cylinder's position from home (cells)"),
+)
+OUT_DTYPE = np.dtype([(name, np.float64) for name, _ in OUT_FIELDS] + [("stats", np.float64, (STATS_LEN,))],
+                     align=True)
+#: ``out`` rows as plain float64: the fields in order, then the statistics.
+OUT_LEN = OUT_DTYPE.itemsize // 8
+
+#: One decision's summary, what the reward terms are computed from (``reward.reward_terms``).
+Decision = namedtuple("Decision", "K v n_sub dU mean_force advance work n_springs stats")
+
+
+@njit(**INLINE_KERNEL)
+def controls_from_action(task, a0, a1):
+    """``(K, v)`` for actions in [-1, 1] (clipped): K log-linear in K_range, v linear in v_range."""
+    control = task.control
+    K = task.K_fixed
+    v = task.v_fixed
+    a0 = min(1.0, max(-1.0, a0))
+    a1 = min(1.0, max(-1.0, a1))
+    if control == CONTROL_STIFFNESS or control == CONTROL_BOTH:
+        K = task.K_min * (task.K_max / task.K_min) ** ((a0 + 1.0) / 2.0)
+    if control == CONTROL_VELOCITY:
+        v = task.v_min + (task.v_max - task.v_min) * (a0 + 1.0) / 2.0
+    elif control == CONTROL_BOTH:
+        v = task.v_min + (task.v_max - task.v_min) * (a1 + 1.0) / 2.0
+    return K, v
+
+
+@njit(**INLINE_KERNEL)
+def limit_stop_travel(task, K_wanted, K_old, stop_position, force):
+    """``(K, stop_displacement, new_stop_position)``: the ``K`` closest to ``K_wanted`` that keeps the stop
+    in its stroke, and where the stop goes.
+
+    A change of ``K`` keeps the force ``F`` (docs/model.md, "The stroke of the stop"), so the
+    cylinder stays where it is and the stop, at ``x_s = x_c - F/K``, moves by
+    ``F*(1/K_old - 1/K)``.  With a finite ``stop_stroke`` ``S``, ``1/K`` is clipped so that
+    ``|x_s| <= S`` (measured from the stop's position at reset), and the new position is clamped
+    to ``[-S, S]`` so that rounding never takes the stop past the stroke.
+    """
+    stroke = task.stop_stroke
+    inv = 1.0 / K_wanted
+    if stroke < np.inf and force > 0.0:
+        lo = 1.0 / K_old + (stop_position - stroke) / force
+        hi = 1.0 / K_old + (stop_position + stroke) / force
+        inv = min(max(inv, lo), hi)
+        move = force * (1.0 / K_old - inv)
+        return 1.0 / inv, move, min(stroke, max(-stroke, stop_position + move))
+    move = force * (1.0 / K_old - inv)
+    return K_wanted, move, stop_position + move
+
+
+@njit(**INLINE_KERNEL)
+def plan_decision(task, med, max_du, K, v):
+    """``(n_substeps, dU)``: the fewest sub-steps with ``dU <= max_du`` (docs/model.md, "Resolving the loading")."""
+    total = loading_compression(K, v, task.decision_time, med.k_t, med.exact)
+    n = math.ceil(total / max_du)
+    n = max(1.0, min(float(task.max_substeps), n))
+    dt = task.decision_time / n
+    return np.int64(n), loading_compression(K, v, dt, med.k_t, med.exact)
+
+
+@njit(**INLINE_KERNEL)
+def relative_advance(n_sub, dU, stats):
+    """The medium's advance relative to the cylinder over a decision (cells): loading plus slips."""
+    return n_sub * dU + stats[STAT_SLIP_SUM]
+
+
+@njit(**INLINE_KERNEL)
+def drag_work(k_t, n_sub, dU, stats):
+    """``integral F d(relative advance)`` over a decision (force x cells).
+
+    Loading step ``i`` moves by ``dU`` while the force rises by ``k_t*dU`` to ``F_loaded_i``,
+    and ``sum_i F_loaded_i = force_sum + force_drop_sum``; the slips add ``slip_work``
+    (``kernels_common.add_slip_work``).
+    """
+    rise = k_t * dU
+    loading = dU * (stats[STAT_FORCE_SUM] + stats[STAT_FORCE_DROP_SUM]) - 0.5 * n_sub * dU * rise
+    return loading + stats[STAT_SLIP_WORK]
+
+
+@njit(**INLINE_KERNEL)
+def sensor_readings(task, key, n_springs, step, force_now, mean_force):
+    """The force sensor's two normalised readings (end of decision, decision mean), with its noise.
+
+    The noise is a pure function of the episode's key and the global step count (streams ``N`` and
+    ``N + 1`` of the counter generator), so it is reproducible and independent of the thresholds.
+    """
+    end = normalised_force(force_now, task.force_offset, task.force_unit)
+    mean = normalised_force(mean_force, task.force_offset, task.force_unit)
+    if task.sensor_noise > 0.0:
+        z0, z1 = normal_pair(key, n_springs, step)
+        end += task.sensor_noise * z0
+        mean += task.sensor_noise * z1
+    return end, mean
+
+
+@njit(**INLINE_KERNEL)
+def clear_stats(stats):
+    stats[:] = 0.0
+    stats[STAT_FORCE_MAX] = -np.inf
+
+
+@njit(**KERNEL)
+def env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task, e, a0, a1, hist, obs, terms, out, no_i, no_f):
+    """One decision of env ``e`` (no avalanche records); returns ``(reward, terminated)``."""
+    med = media[e]
+    o = out[e]
+    springs, queue = env_rows(fbuf, ibuf, keys, jdepth, med, e)
+    K_wanted, v = controls_from_action(task, a0, a1)
+    force_before = fast.state_force(springs.fstate, springs.istate, med.k_t)
+    K, o.stop_displacement, o.stop_position = limit_stop_travel(task, K_wanted, o.K, o.stop_position, force_before)
+    n_sub, dU = plan_decision(task, med, max_du[e], K, v)
+    stats = o.stats  # accumulated in place: no allocation per step
+    clear_stats(stats)
+    fast.fast_run(springs, queue, med, K, dU, n_sub, fast.Recording(0, 0, no_f, False, no_i, no_i, no_f, no_i, stats))
+    force_now = fast.state_force(springs.fstate, springs.istate, med.k_t)
+    mean_force = stats[STAT_FORCE_SUM] / max(stats[STAT_STEPS], 1.0)
+    advance = relative_advance(n_sub, dU, stats)
+    work = drag_work(med.k_t, n_sub, dU, stats)
+    d = Decision(K, v, n_sub, dU, mean_force, advance, work, med.n_springs, stats)
+    reward = reward_terms(d, task, terms[e])
+    o.cylinder_displacement = v * task.decision_time - advance
+    o.cylinder_position += o.cylinder_displacement
+    end, mean = sensor_readings(task, springs.key, med.n_springs, springs.istate[fast.I_STEP], force_now, mean_force)
+    h = hist[e]
+    push_history(h, Channel.force, end)
+    push_history(h, Channel.mean_force, mean)
+    push_history(h, Channel.K, log_feature(K, task.K_min, task.K_max))
+    push_history(h, Channel.v, linear_feature(v, task.v_min, task.v_max))
+    write_obs(task, h, o.stop_position, o.cylinder_position, obs[e])
+    o.K = K
+    o.v = v
+    o.substeps = n_sub
+    o.force = force_now
+    o.mean_force = mean_force
+    o.relative_advance = advance
+    o.work = work
+    spanning_end = task.terminate_on_spanning and stats[STAT_SPANNING] > 0.0
+    return reward, spanning_end or abs(o.cylinder_position) > task.workspace
+
+
+@njit(**KERNEL)
+def env_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, e, phase, hist, obs, terms, out, no_i, no_f):
+    """Fresh springs, burn-in to the stationary state, then fill the history.
+
+    Burn-in loads the springs by ``(burn_in + phase)`` threshold widths ``(g1-f0)/k0`` at the
+    finest allowed step, with the start action's ``K``; ``phase`` in [0, 1) puts the episode start
+    at a random point of the sawtooth.  The history is then filled by ``history_length``
+    decisions at the start action, so the first observation is a real force history.  The stop's
+    and the cylinder's home is where they stand after the burn-in.
+    """
+    med = media[e]
+    o = out[e]
+    springs, queue = env_rows(fbuf, ibuf, keys, jdepth, med, e)
+    fast.fast_init(springs, med)
+    K, v = controls_from_action(task, task.start_a0, task.start_a1)
+    n_burn = np.int64(math.ceil((task.burn_in + phase) * med.window / max_du[e]))
+    stats = o.stats
+    clear_stats(stats)
+    fast.fast_run(springs, queue, med, K, max_du[e], n_burn,
+                  fast.Recording(0, 0, no_f, False, no_i, no_i, no_f, no_i, stats))
+    o.K = K
+    o.stop_position = 0.0
+    o.cylinder_position = 0.0
+    for _ in range(hist.shape[2]):  # every history entry is written by these decisions
+        env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task, e, task.start_a0, task.start_a1, hist, obs,
+                     terms, out, no_i, no_f)
+    o.stop_position = 0.0  # home: where the stop and the cylinder stand once the history is filled
+    o.cylinder_position = 0.0
+    write_obs(task, hist[e], 0.0, 0.0, obs[e])
+
+
+@njit(**KERNEL)
+def step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms,
+                  out, terminated, e, no_i, no_f):
+    """Env ``e``: ``mode[e]`` 0 leaves it, 1 steps it, 2 resets it (reward 0)."""
+    if mode[e] == 0:
+        return
+    if mode[e] == 2:
+        env_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, e, phases[e], hist, obs, terms, out, no_i, no_f)
+        rewards[e] = 0.0
+        terminated[e] = False
+    else:
+        a1 = actions[e, 1] if actions.shape[1] > 1 else 0.0
+        rewards[e], terminated[e] = env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task, e, actions[e, 0],
+                                                 a1, hist, obs, terms, out, no_i, no_f)
+
+
+# The entry points below hand ``step_or_reset`` (and through it ``env_reset`` and ``env_decision``) the env
+# index as a plain int64: prange's index is a uint64 and a constant 0 would be a ``Literal[int](0)``, and
+# numba compiles the whole chain below once per argument type.  One type means the single env, the serial
+# and the parallel kernel share every compiled callee.
+
+
+@njit(parallel=True, **KERNEL)
+def batch_step(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms, out,
+               terminated):
+    """All envs in one compiled call, spread over numba's threads."""
+    for i in prange(fbuf.shape[0]):
+        e = np.int64(i)
+        step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task[0], actions, mode, phases, hist, obs, rewards,
+                      terms, out, terminated, e, ibuf[e, 0:0], fbuf[e, 0:0])
+
+
+@njit(**KERNEL)
+def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms,
+                      out, terminated):
+    """All envs in one compiled call on the calling thread (no thread pool)."""
+    for e in range(fbuf.shape[0]):
+        step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task[0], actions, mode, phases, hist, obs, rewards,
+                      terms, out, terminated, e, ibuf[e, 0:0], fbuf[e, 0:0])
+
+
+@njit(**KERNEL)
+def single_step(fbuf, ibuf, keys, jdepth, media, max_du, task, a0, a1, hist, obs, terms, out):
+    """Serial step of env 0 (the single environment)."""
+    e = np.int64(0)
+    return env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task[0], e, a0, a1, hist, obs, terms, out,
+                        ibuf[e, 0:0], fbuf[e, 0:0])
+
+
+@njit(**KERNEL)
+def single_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, phase, hist, obs, terms, out):
+    e = np.int64(0)
+    env_reset(fbuf, ibuf, keys, jdepth, media, max_du, task[0], e, phase, hist, obs, terms, out, ibuf[e, 0:0],
+              fbuf[e, 0:0])

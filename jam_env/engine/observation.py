@@ -1,0 +1,130 @@
+"""The observation: one table of features (the kernels, the spaces and the docs read it).
+
+Two kinds of feature:
+
+* *history channels*, one value per decision for the last ``history_length`` decisions,
+  oldest first (``HISTORY_CHANNELS``; the batch keeps them in ``hist[e, channel, :]``);
+* *latest* features, one value each (``LATEST_FEATURES``).
+
+The observation is the channels one after another, then the latest features:
+``obs = [force (L) | mean_force (L) | K (L) | v (L) | stop | cylinder]``.  ``feature_slices``
+gives every feature's slice, so nothing else needs to know an offset.  Adding a feature is
+one row here plus the line that writes its value (``push_history`` or ``write_obs``).
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from typing import NamedTuple
+
+from numba import njit
+
+from .jit import INLINE_KERNEL
+
+
+class Feature(NamedTuple):
+    name: str
+    bounds: str  #: ``"force"``: [0, the normalised-force ceiling]; ``"unit"``: [-1, 1]
+    doc: str
+
+
+HISTORY_CHANNELS: tuple[Feature, ...] = (
+    Feature("force", "force", "the normalised drag force (F - F0)/F_unit at the end of the decision, as the "
+                              "force sensor reads it (plus its noise)"),
+    Feature("mean_force", "force", "the time average of the normalised force over the decision, as the sensor "
+                                   "reads it (plus its noise)"),
+    Feature("K", "unit", "the stiffness applied in the decision, on the action's log scale"),
+    Feature("v", "unit", "the velocity applied in the decision, on the action's linear scale"),
+)
+LATEST_FEATURES: tuple[Feature, ...] = (
+    Feature("stop", "unit", "the stop's position from home over stop_stroke (0 if the stroke is unlimited)"),
+    Feature("cylinder", "unit", "the cylinder's position from home over workspace (0 if unlimited)"),
+)
+#: History channel indices (``Channel.force``, ...) and latest-feature indices (``Latest.stop``, ...).
+Channel = IntEnum("Channel", [f.name for f in HISTORY_CHANNELS], start=0)
+Latest = IntEnum("Latest", [f.name for f in LATEST_FEATURES], start=0)
+N_CHANNELS = len(HISTORY_CHANNELS)
+N_LATEST = len(LATEST_FEATURES)
+#: Whether each history channel is a force (bounds [0, ceiling]) or a unit feature ([-1, 1]).
+FORCE_CHANNELS: tuple[bool, ...] = tuple(f.bounds == "force" for f in HISTORY_CHANNELS)
+
+
+def obs_dim(history_length: int) -> int:
+    """Length of the observation for ``history_length`` decisions of history."""
+    return N_CHANNELS * history_length + N_LATEST
+
+
+def feature_slices(history_length: int) -> dict[str, slice]:
+    """Every feature's slice of the observation, by name (a latest feature's slice has length 1)."""
+    out = {f.name: slice(c * history_length, (c + 1) * history_length) for c, f in enumerate(HISTORY_CHANNELS)}
+    start = N_CHANNELS * history_length
+    out.update({f.name: slice(start + i, start + i + 1) for i, f in enumerate(LATEST_FEATURES)})
+    return out
+
+
+def latest_index(history_length: int, name: str) -> int:
+    """Index in the observation of a feature's newest value (the last entry of its slice)."""
+    return feature_slices(history_length)[name].stop - 1
+
+
+def feature_bounds(history_length: int, force_ceiling: float) -> tuple[list[float], list[float]]:
+    """``(low, high)`` of every observation entry (the observation space's bounds)."""
+    low, high = [], []
+    for f in HISTORY_CHANNELS:
+        lo, hi = (0.0, force_ceiling) if f.bounds == "force" else (-1.0, 1.0)
+        low += [lo] * history_length
+        high += [hi] * history_length
+    for f in LATEST_FEATURES:
+        lo, hi = (0.0, force_ceiling) if f.bounds == "force" else (-1.0, 1.0)
+        low.append(lo)
+        high.append(hi)
+    return low, high
+
+
+@njit(**INLINE_KERNEL)
+def normalised_force(force, force_offset, force_unit):
+    """``(F - F0)/F_unit``: the drag force above the ambient force in the observation's unit (a sawtooth
+    of the default scene spans about [0, 1])."""
+    return (force - force_offset) / force_unit
+
+
+@njit(**INLINE_KERNEL)
+def log_feature(x, lo, hi):
+    """``x`` in ``[lo, hi]`` on a log scale in [-1, 1] (0 if the range is one point)."""
+    return 0.0 if hi == lo else min(1.0, max(-1.0, 2.0 * math.log(x / lo) / math.log(hi / lo) - 1.0))
+
+
+@njit(**INLINE_KERNEL)
+def linear_feature(x, lo, hi):
+    """``x`` in ``[lo, hi]`` on a linear scale in [-1, 1] (0 if the range is one point)."""
+    return 0.0 if hi == lo else min(1.0, max(-1.0, 2.0 * (x - lo) / (hi - lo) - 1.0))
+
+
+@njit(**INLINE_KERNEL)
+def bounded_feature(x, bound):
+    """``x/bound`` clipped to [-1, 1]; 0 for an unlimited (``inf``) or zero bound."""
+    return min(1.0, max(-1.0, x / bound)) if 0.0 < bound < math.inf else 0.0
+
+
+@njit(**INLINE_KERNEL)
+def push_history(hist, channel, value):
+    """Append ``value`` to ``hist[channel]``, dropping the oldest entry."""
+    row = hist[channel]
+    for i in range(row.shape[0] - 1):
+        row[i] = row[i + 1]
+    row[row.shape[0] - 1] = value
+
+
+@njit(**INLINE_KERNEL)
+def write_obs(task, hist, stop_position, cylinder_position, obs):
+    """``obs`` from the history channels (each clipped to its bounds) and the latest features."""
+    L = hist.shape[1]
+    ceiling = task.force_ceiling
+    for c in range(hist.shape[0]):
+        lo, hi = (0.0, ceiling) if FORCE_CHANNELS[c] else (-1.0, 1.0)
+        for i in range(L):
+            obs[c * L + i] = min(hi, max(lo, hist[c, i]))
+    start = hist.shape[0] * L
+    obs[start + Latest.stop] = bounded_feature(stop_position, task.stop_stroke)
+    obs[start + Latest.cylinder] = bounded_feature(cylinder_position, task.workspace)

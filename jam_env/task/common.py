@@ -1,0 +1,167 @@
+"""What ``JamDragEnv``, ``JamDragVectorEnv`` and the SB3 adapter share: spaces, argument checks, info keys.
+
+Every info key of a decision is one column of a float table: the ``out`` record's fields
+(``engine/decision.py``, ``OUT_FIELDS``), the engine's statistics as ``avalanche_<stat>``, the
+reward terms as ``reward_<term>`` (``engine/reward.py``) and the medium as ``medium_<field>``.
+``INFO_KEYS`` lists them in that order; the single env reports one row as plain floats, the
+vector env one array per key.  Nothing is nested, so Gymnasium's vector wrappers and TorchRL
+take the infos as they are; ``reward_terms(info)`` gathers the terms into a dict.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from ..engine.decision import OUT_FIELDS
+from ..engine.kernels_common import STAT_NAMES
+from ..engine.observation import feature_bounds
+from ..engine.reward import TERM_NAMES
+from ..errors import InvalidArgumentError
+from .config import MEDIUM_FIELDS, TaskConfig
+
+#: The medium's info keys (``medium_<field>``, then the collective stiffness ``medium_k_t``).
+MEDIUM_INFO = (*(f"medium_{name}" for name in MEDIUM_FIELDS), "medium_k_t")
+#: Every info key of a decision, in the order of the batch's info table (``info_rows``).
+INFO_KEYS: tuple[str, ...] = (*(name for name, _ in OUT_FIELDS), *(f"avalanche_{s}" for s in STAT_NAMES),
+                              *(f"reward_{t}" for t in TERM_NAMES), *MEDIUM_INFO)
+#: Keys of the info dict returned by ``reset`` (a ``step`` info holds these and more).
+RESET_INFO_KEYS = ("force", "K", "v", *MEDIUM_INFO)
+_SUBSTEPS_AT = INFO_KEYS.index("substeps")
+
+
+def reward_terms(info: dict[str, Any]) -> dict[str, Any]:
+    """The reward terms of a step's info (single or vector env) as ``{term: value}``."""
+    return {term: info[f"reward_{term}"] for term in TERM_NAMES}
+
+
+def info_rows(b) -> np.ndarray:
+    """The info table of a batch: ``(num_envs, len(INFO_KEYS))`` float64, one fresh array."""
+    return np.concatenate([b.out_rows(), b.terms, b.medium_info], axis=1)
+
+
+def step_info(b, e: int) -> dict[str, Any]:
+    """The info dict of env ``e`` after a decision (plain Python numbers)."""
+    row = b.out_rows()[e].tolist() + b.terms[e].tolist() + b.medium_info[e].tolist()
+    info = dict(zip(INFO_KEYS, row))
+    info["substeps"] = int(row[_SUBSTEPS_AT])
+    return info
+
+
+def reset_info(b, e: int) -> dict[str, float]:
+    """The info dict of env ``e`` after a reset."""
+    info = step_info(b, e)
+    info["force"] = b.force(e)
+    return {key: info[key] for key in RESET_INFO_KEYS}
+
+
+def make_spaces(config: TaskConfig) -> tuple[spaces.Box, spaces.Box]:
+    """Single-env action and observation spaces for ``config`` (bounds from the feature table)."""
+    action_space = spaces.Box(-1.0, 1.0, shape=(config.action_dim,), dtype=np.float32)
+    low, high = feature_bounds(config.history_length, config.max_normalised_force)
+    return action_space, spaces.Box(np.array(low, dtype=np.float32), np.array(high, dtype=np.float32),
+                                    dtype=np.float32)
+
+
+def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
+    """The action as float64 of ``shape``; ``ValueError`` for NaN/inf or a wrong shape/dtype.
+
+    Any real dtype is accepted (and cast to float64).  Besides the exact ``shape``, only
+    the unambiguous spellings of a one-dimensional control are accepted: a scalar for
+    shape ``(1,)`` and a 1-d array of ``n`` actions for shape ``(n, 1)``.
+    """
+    if type(action) is np.ndarray and action.shape == shape and action.dtype in _FAST_DTYPES:
+        # The common cases, with as few numpy calls as possible.
+        if len(shape) == 1:
+            if all(map(math.isfinite, action.tolist())):
+                return action
+        else:
+            array = np.ascontiguousarray(action, dtype=np.float64)
+            if np.isfinite(array).all():
+                return array if array.flags.writeable else array.copy()
+    array = np.asarray(action)
+    if array.dtype.kind not in "fiu" or array.dtype == np.bool_:
+        raise ValueError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
+    if array.shape != shape:
+        if (shape == (1,) and array.ndim == 0) or (len(shape) == 2 and shape[1] == 1
+                                                  and array.shape == shape[:1]):
+            array = array.reshape(shape)
+        else:
+            raise ValueError(f"{name} must have shape {shape}; got {array.shape}")
+    array = np.ascontiguousarray(array, dtype=np.float64)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be finite (NaN and inf are refused); got {array!r}")
+    # One compiled kernel for every input: numba specialises on layout and on read-only arrays.
+    return array if array.flags.writeable else array.copy()
+
+
+_FAST_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def check_seed(seed: Any, name: str = "seed") -> int | None:
+    """``seed`` as a non-negative int or None; ``ValueError`` naming ``name`` otherwise (bools refused)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
+        raise InvalidArgumentError(f"{name} must be None or a non-negative int; got {seed!r} of type "
+                                   f"{type(seed).__name__}")
+    if seed < 0:
+        raise ValueError(f"{name} must be None or a non-negative int; got {seed!r}")
+    return int(seed)
+
+
+def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``options`` as a dict (None: empty); ``ValueError`` for another type or unknown keys."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise InvalidArgumentError(f"options must be None or a dict; got {options!r} of type "
+                                   f"{type(options).__name__}")
+    unknown = [key for key in options if key not in allowed]
+    if unknown:
+        raise ValueError(f"options has unknown keys {unknown!r}; allowed: {list(allowed)}")
+    return options
+
+
+def medium_option(config: TaskConfig, options: dict[str, Any]) -> tuple[float, ...] | None:
+    """The medium that ``options["medium"]`` (``{field: value}``) fixes for one reset, or None.
+
+    Fields left out keep the scene's value; ``InvalidArgumentError`` for an unknown field or a
+    value outside the prior.
+    """
+    if "medium" not in options:
+        return None
+    medium = options["medium"]
+    if not isinstance(medium, dict):
+        raise InvalidArgumentError(f"options['medium'] must be a dict {{field: value}} with fields from "
+                                   f"{MEDIUM_FIELDS}; got {medium!r}")
+    unknown = set(medium) - set(MEDIUM_FIELDS)
+    if unknown:
+        raise InvalidArgumentError(f"options['medium'] has unknown fields {sorted(unknown)}; allowed: {MEDIUM_FIELDS}")
+    values = dict(zip(MEDIUM_FIELDS, config.medium_values(config.params)))
+    for name, value in medium.items():
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise InvalidArgumentError(f"options['medium'][{name!r}] must be a real number; got {value!r}")
+        values[name] = float(value)
+    chosen = tuple(values[name] for name in MEDIUM_FIELDS)
+    config.medium_params(chosen)  # inside the prior, or InvalidArgumentError naming the field
+    return chosen
+
+
+def restore_generator(state: Any) -> np.random.Generator | None:
+    """A numpy ``Generator`` from ``bit_generator.state`` (None stays None)."""
+    if state is None:
+        return None
+    if not isinstance(state, dict) or state.get("bit_generator") not in ("PCG64", "PCG64DXSM", "MT19937",
+                                                                            "Philox", "SFC64"):
+        raise ValueError("state['np_random'] must be a numpy bit-generator state")
+    rng = np.random.Generator(getattr(np.random, state["bit_generator"])())
+    try:
+        rng.bit_generator.state = state
+    except (TypeError, ValueError, KeyError, OverflowError) as err:
+        raise ValueError(f"state['np_random'] is not a valid generator state: {err}") from None
+    return rng
