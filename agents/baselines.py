@@ -21,18 +21,15 @@ from typing import Any
 import numpy as np
 
 import jam_env
-from jam_env.task import TaskConfig
-from jam_env.task.vector import VECTOR_ONLY_KWARGS
+from jam_env.engine.observation import latest_index, normalised_force
+from jam_env.engine.reward import excess_work
+
+from .envs import task_config
 
 #: Seeds of the sweeps and rule tuning (PPO trains on ``--seed`` streams, below 10**6).
 TRAIN_SEED = 10_000
 #: First held-out evaluation seed; nothing trains or tunes on seeds at or above it.
 EVAL_SEED = 1_000_000_000
-
-
-def task_config(env_kwargs: dict) -> TaskConfig:
-    """The task settings in ``env_kwargs`` (vector-env options such as ``parallel`` left out)."""
-    return TaskConfig.from_kwargs(**{k: v for k, v in env_kwargs.items() if k not in VECTOR_ONLY_KWARGS})
 
 
 # ------------------------------------------------------------------ controllers
@@ -86,7 +83,8 @@ class ThresholdController(Controller):
     threshold: float
     low: Sequence[float]
     high: Sequence[float]
-    force_index: int = 15
+    force_index: int
+    """index of the newest normalised force in the observation (``observation.latest_index``)"""
     name: str = "threshold rule"
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -144,12 +142,12 @@ class EpisodeStats:
     traces: dict[str, np.ndarray]  # first episode, per decision: force, K, v, spanning, large, stop_position
 
 
-def _finish_batch(acc: dict[str, np.ndarray], f0: float, force_scale: float, n_decisions: int) -> dict[str, np.ndarray]:
+def _finish_batch(acc: dict[str, np.ndarray], f0: float, force_unit: float, n_decisions: int) -> dict[str, np.ndarray]:
     rel = acc["relative_advance"]
     per_km = np.where(rel > 0, 1000.0 / np.maximum(rel, 1e-300), np.nan)
     return {"returns": acc["returns"], "medium_advance": acc["medium_advance"], "relative_advance": rel,
-            "work_per_distance": np.where(rel > 0, (acc["work"] - f0 * rel) / (force_scale * np.maximum(rel, 1e-300)),
-                                          np.nan),
+            "work_per_distance": np.where(rel > 0, excess_work.py_func(acc["work"], rel, f0)
+                                          / (force_unit * np.maximum(rel, 1e-300)), np.nan),
             "mean_force": acc["force_time"] / n_decisions, "spanning": acc["spanning"], "large": acc["large"],
             "spanning_per_distance": acc["spanning"] * per_km, "large_per_distance": acc["large"] * per_km,
             "slip_per_spanning": np.where(acc["spanning"] > 0, acc["spanning_slip"] / np.maximum(acc["spanning"], 1),
@@ -163,11 +161,11 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
                  **env_kwargs: Any) -> EpisodeStats:
     """Play ``n_episodes`` full episodes; episode ``i`` uses seed ``seed + i`` (deterministic).
 
-    A controller that plans on the simulator (``controller.plans``) is handed the env
-    itself through ``controller.act(env, obs)``.
+    Every controller is called as ``controller.act(env, obs)``: feedback rules read only the
+    observation, the planner reads the env itself (``agents.oracle``).
     """
     config = task_config(env_kwargs)
-    f0 = config.params.ambient_force
+    f0 = config.force_offset
     per_episode: dict[str, list[np.ndarray]] = {k: [] for k in METRICS}
     terms: dict[str, list[np.ndarray]] = {t: [] for t in jam_env.REWARD_TERMS}
     traces: dict[str, list[float]] = {k: [] for k in ("force", "K", "v", "spanning", "large", "stop_position")}
@@ -187,7 +185,7 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
             acc["medium_advance"] += info["v"] * config.decision_time
             acc["relative_advance"] += info["relative_advance"]
             acc["work"] += info["work"]
-            acc["force_time"] += (info["mean_force"] - f0) / config.force_scale
+            acc["force_time"] += normalised_force.py_func(info["mean_force"], f0, config.force_unit)
             acc["spanning"] += info["avalanche_spanning"]
             acc["large"] += info["avalanche_large"]
             acc["spanning_slip"] += info["avalanche_spanning_slip_sum"]
@@ -196,14 +194,14 @@ def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs
             for t in jam_env.REWARD_TERMS:
                 tsum[t] += info[f"reward_{t}"]
             if start == 0:
-                traces["force"].append(float((info["force"][0] - f0) / config.force_scale))
+                traces["force"].append(float(normalised_force.py_func(info["force"][0], f0, config.force_unit)))
                 for key, name in (("K", "K"), ("v", "v"), ("spanning", "avalanche_spanning"),
                                   ("large", "avalanche_large"), ("stop_position", "stop_position")):
                     traces[key].append(float(info[name][0]))
             if progress_bar is not None:
                 progress_bar.update(n)
         env.close()
-        for k, v in _finish_batch(acc, f0, config.force_scale, max_episode_steps).items():
+        for k, v in _finish_batch(acc, f0, config.force_unit, max_episode_steps).items():
             per_episode[k].append(v)
         for t in jam_env.REWARD_TERMS:
             terms[t].append(tsum[t])
@@ -259,7 +257,7 @@ def tune_threshold_rule(*, n_episodes: int = 8, thresholds: Sequence[float] | No
     """
     config = task_config(env_kwargs)
     dim = config.action_dim
-    index = config.history_length - 1
+    index = latest_index(config.history_length, "force")
     if thresholds is None:
         thresholds = np.round(np.linspace(0.1, 0.8, 8), 3)
     if lows is None:
@@ -282,27 +280,13 @@ def controller_from_dict(d: dict[str, Any]) -> Controller:
     """Rebuild a constant or threshold controller from ``describe()``/sweep output."""
     if "threshold" in d:
         return ThresholdController(d["threshold"], low=d["low"], high=d["high"],
-                                   force_index=d.get("force_index", 15))
+                                   force_index=d["force_index"])
     return ConstantController(d["action"])
 
 
-def parse_env_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings to env kwargs; values parsed as JSON when possible (``decision_time=5``)."""
-    out: dict[str, Any] = {}
-    for item in items or []:
-        if "=" not in item:
-            raise SystemExit(f"--env-kwarg expects KEY=VALUE; got {item!r}")
-        key, value = item.split("=", 1)
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-        if isinstance(out[key], list):
-            out[key] = tuple(out[key])
-    return out
-
-
 def main(argv: Sequence[str] | None = None) -> int:
+    from .cli import parse_env_overrides
+
     parser = argparse.ArgumentParser(prog="python -m agents.baselines", description=__doc__.split("\n\n")[0])
     parser.add_argument("--control", default="stiffness", choices=jam_env.CONTROLS)
     parser.add_argument("--episodes", type=int, default=8, help="training-seed episodes per candidate")

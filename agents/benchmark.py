@@ -41,7 +41,7 @@ import jam_env
 from .aggregate import iqm, mean_ci, stratified_bootstrap_ci
 from .baselines import EVAL_SEED, TRAIN_SEED
 from .cli import claim_results_dir, write_json_atomic
-from .train_sb3 import ALGOS, HYPERPARAMS_DIR, HyperparamError, load_hyperparams
+from .zoo import ALGOS, HYPERPARAMS_DIR, HyperparamError, load_hyperparams
 
 KIND = "jam_env benchmark"
 #: Settings that must match for a directory to be resumed.

@@ -12,7 +12,23 @@ from typing import Any
 
 import jam_env
 
-from .baselines import parse_env_overrides, task_config
+from .envs import task_config
+
+
+def parse_env_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to env kwargs; values parsed as JSON when possible (``decision_time=5``)."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise SystemExit(f"--env-kwarg expects KEY=VALUE; got {item!r}")
+        key, value = item.split("=", 1)
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+        if isinstance(out[key], list):
+            out[key] = tuple(out[key])
+    return out
 
 
 def check_positive(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: Iterable[str]) -> None:

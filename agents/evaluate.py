@@ -39,70 +39,14 @@ from .baselines import (
     EpisodeStats,
     RandomController,
     controller_from_dict,
-    parse_env_overrides,
     run_episodes,
     sweep_constant,
-    task_config,
     tune_threshold_rule,
 )
+from .cli import parse_env_overrides
+from .envs import task_config
+from .models import PolicyController
 from .oracle import PlannerController
-
-
-class ModelError(ValueError):
-    """A saved model directory that cannot be used (missing, corrupt, or for another task)."""
-
-
-class PPOController(Controller):
-    """A saved PPO model (``DIR/model.zip``) with its observation normaliser (``DIR/vecnormalize.pkl``).
-
-    ``ModelError`` if a file is missing or unreadable, or if the model's spaces do not
-    fit the task of ``env_kwargs`` (when given).
-    """
-
-    name = "PPO"
-
-    def __init__(self, model_dir: str | Path, deterministic: bool = True,
-                 env_kwargs: dict[str, Any] | None = None) -> None:
-        import pickle
-
-        import torch
-        from stable_baselines3 import PPO
-
-        torch.set_num_threads(1)
-        model_dir = Path(model_dir)
-        model_file = model_dir / "model.zip"
-        if not model_file.is_file():
-            raise ModelError(f"no trained model at {model_file} (train one with python -m agents.train_ppo)")
-        try:
-            self.model = PPO.load(model_file, device="cpu")
-        except Exception as err:  # zip, pickle and torch errors alike
-            raise ModelError(f"{model_file} is not a readable PPO model: {type(err).__name__}: {err}") from None
-        self.normaliser = None
-        norm = model_dir / "vecnormalize.pkl"
-        if norm.exists():
-            try:
-                with open(norm, "rb") as fh:
-                    self.normaliser = pickle.load(fh)
-                self.normaliser.training = False
-                _ = self.normaliser.obs_rms.mean
-            except Exception as err:
-                raise ModelError(f"{norm} is not a readable observation normaliser: "
-                                 f"{type(err).__name__}: {err}") from None
-        if env_kwargs is not None:
-            config = task_config(env_kwargs)
-            want_act, want_obs = (config.action_dim,), (config.obs_dim,)
-            got_act, got_obs = self.model.action_space.shape, self.model.observation_space.shape
-            if got_act != want_act or got_obs != want_obs:
-                raise ModelError(f"{model_file} was trained for actions {got_act} and observations {got_obs}; "
-                                 f"control={config.control!r} needs {want_act} and {want_obs}")
-        self.deterministic = deterministic
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        if self.normaliser is not None:
-            obs = self.normaliser.normalize_obs(obs)
-        actions, _ = self.model.predict(obs, deterministic=self.deterministic)
-        return np.asarray(actions, dtype=np.float64)
-
 
 #: Per-controller summaries: metric name in ``EpisodeStats`` -> key in the results.
 SUMMARY_METRICS = ("returns", "relative_advance", "medium_advance", "work_per_distance", "spanning_per_distance",
@@ -137,7 +81,7 @@ def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str
     """
     kwargs = {**(env_kwargs or {}), "control": control}
     dim = task_config(kwargs).action_dim
-    ppo = PPOController(model_dir, env_kwargs=kwargs) if model_dir is not None else None  # checked before any work
+    ppo = PolicyController(model_dir, env_kwargs=kwargs) if model_dir is not None else None  # checked before any work
     planner = PlannerController(kwargs, **oracle) if oracle is not None else None
     if baselines is None:
         if verbose:

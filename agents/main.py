@@ -75,7 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.main", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/main", help="output directory")
     parser.add_argument("--timesteps", type=int, default=DEFAULT_TIMESTEPS, help="PPO steps per control mode")
-    parser.add_argument("--control", nargs="+", default=["stiffness", "velocity"], choices=jam_env.CONTROLS)
+    parser.add_argument("--control", nargs="+", default=["stiffness"], choices=jam_env.CONTROLS)
     parser.add_argument("--seed", type=int, default=0, help="PPO training seed")
     parser.add_argument("--episodes", type=int, default=32, help="held-out evaluation episodes per controller")
     parser.add_argument("--tune-episodes", type=int, default=8, help="training-seed episodes per baseline candidate")

@@ -34,7 +34,9 @@ import numpy as np
 import jam_env
 from jam_env.validation import check_int
 
-from .baselines import EVAL_SEED, Controller, parse_env_overrides, run_episodes, task_config
+from .baselines import EVAL_SEED, Controller, run_episodes
+from .cli import parse_env_overrides
+from .envs import task_config
 
 CANDIDATE_KINDS = ("two_segment", "exhaustive")
 #: Candidate sequences per episode above which the planner refuses to run (memory and time).

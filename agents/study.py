@@ -38,7 +38,8 @@ import jam_env
 from .aggregate import gain_share, iqm, stratified_bootstrap_ci
 from .baselines import TRAIN_SEED, run_episodes, sweep_constant, tune_threshold_rule
 from .cli import check_out_dir, check_positive, claim_results_dir, task_env_kwargs, write_json_atomic
-from .evaluate import EVAL_SEED, PPOController, evaluate, summarise
+from .evaluate import EVAL_SEED, evaluate, summarise
+from .models import PolicyController
 from .train_ppo import train
 
 STUDY_FILE = "study.json"
@@ -113,7 +114,7 @@ def study_control(out: Path, control: str, settings: dict[str, Any], seeds: Sequ
         baselines=baselines, oracle=oracle, verbose=False))
     per_seed = []
     for job in jobs:
-        ppo = PPOController(job["out"], env_kwargs=kwargs)
+        ppo = PolicyController(job["out"], env_kwargs=kwargs)
         st = run_episodes(ppo, n_episodes=n_ep, seed=EVAL_SEED, **kwargs)
         per_seed.append({"seed": job["seed"], **summarise(st)})
         log(f"   PPO seed {job['seed']}: held-out return {st.returns.mean():.1f}")
@@ -213,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.study", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/study", help="study directory (resumable)")
     parser.add_argument("--task", default="JamDrag-v0", help=f"registered task id, one of {sorted(jam_env.TASK_IDS)}")
-    parser.add_argument("--control", nargs="+", default=["stiffness", "velocity"], choices=jam_env.CONTROLS)
+    parser.add_argument("--control", nargs="+", default=["stiffness"], choices=jam_env.CONTROLS)
     parser.add_argument("--seeds", type=int, default=5, help="PPO training seeds per control (0, 1, ...)")
     parser.add_argument("--timesteps", type=int, default=1_000_000, help="PPO steps per seed")
     parser.add_argument("--episodes", type=int, default=32, help="held-out evaluation episodes")

@@ -26,78 +26,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 import jam_env
 
+from .envs import make_vec_env
+from .zoo import PPO_FILE, Recipe
+
 ENV_ID = "JamDrag-v0"
-HYPERPARAMS = Path(__file__).with_name("hyperparams") / "ppo.yml"
 MODEL_FILE = "model.zip"
 NORM_FILE = "vecnormalize.pkl"
 STATE_FILE = "state.json"
 CHECKPOINT_DIR = "checkpoint"
-
-
-def load_hyperparams(path: str | Path = HYPERPARAMS, env_id: str = ENV_ID) -> dict[str, Any]:
-    """The hyperparameter block of ``env_id``: native YAML values, ``normalize: true`` meaning
-    both ``norm_obs`` and ``norm_reward`` (as in rl-baselines3-zoo)."""
-    with open(path) as fh:
-        data = yaml.safe_load(fh)
-    if env_id not in data:
-        raise SystemExit(f"{path}: no entry for {env_id!r}")
-    hp = dict(data[env_id])
-    for key in ("normalize", "policy_kwargs", "env_kwargs"):
-        if isinstance(hp.get(key), str):
-            raise SystemExit(f"{path}: {env_id}.{key} must be a YAML mapping (or true/false for normalize), "
-                             f"not the string {hp[key]!r}")
-    if isinstance(hp.get("normalize"), bool):
-        hp["normalize"] = {"norm_obs": True, "norm_reward": True} if hp["normalize"] else None
-    return hp
-
-
-class TimedVecEnv:
-    """Mixin-free timing wrapper: counts wall seconds spent in the env's ``reset``/``step_wait``."""
-
-    @staticmethod
-    def wrap(venv):
-        from stable_baselines3.common.vec_env import VecEnvWrapper
-
-        class _Timed(VecEnvWrapper):
-            env_seconds = 0.0
-
-            def reset(self):
-                t0 = time.perf_counter()
-                obs = self.venv.reset()
-                _Timed.env_seconds += time.perf_counter() - t0
-                return obs
-
-            def step_wait(self):
-                t0 = time.perf_counter()
-                result = self.venv.step_wait()
-                _Timed.env_seconds += time.perf_counter() - t0
-                return result
-
-        _Timed.env_seconds = 0.0
-        return _Timed(venv)
-
-
-def make_vec_env(n_envs: int, seed: int, env_kwargs: dict[str, Any], normalize: dict[str, Any] | None,
-                 gamma: float, norm_path: Path | None = None):
-    """SB3 adapter -> timing -> VecMonitor -> (VecNormalize, loaded from ``norm_path`` if given)."""
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
-
-    from jam_env.task.sb3 import JamDragSB3VecEnv
-
-    venv = JamDragSB3VecEnv(n_envs, seed=seed, **env_kwargs)
-    timed = TimedVecEnv.wrap(venv)
-    venv = VecMonitor(timed)
-    if normalize is not None:
-        if norm_path is not None and norm_path.exists():
-            venv = VecNormalize.load(str(norm_path), venv)
-            venv.training = True
-        else:
-            venv = VecNormalize(venv, gamma=gamma, **normalize)
-    return venv, timed
 
 
 def _save_checkpoint(out: Path, model, venv, state: dict[str, Any]) -> None:
@@ -161,7 +100,7 @@ class Args:
     """continue from DIR/checkpoint (steps, normaliser statistics and learning curve)"""
     checkpoint_every: int = 20_000
     """steps between checkpoints"""
-    hyperparams: str | Path = HYPERPARAMS
+    hyperparams: str | Path = PPO_FILE
     """the rl-baselines3-zoo style YAML file"""
     tensorboard: bool = False
     """log to DIR/tb (needs tensorboard)"""
@@ -179,29 +118,6 @@ def field_docs(cls: type) -> dict[str, str]:
     return {node.target.id: later.value.value for node, later in zip(body, body[1:])
             if isinstance(node, ast.AnnAssign) and isinstance(later, ast.Expr)
             and isinstance(later.value, ast.Constant)}
-
-
-@dataclasses.dataclass
-class Recipe:
-    """``ppo.yml``'s block split into what the script uses and what goes to ``PPO(...)``."""
-
-    n_envs: int
-    n_timesteps: int
-    normalize: dict[str, Any] | None
-    policy: str
-    env_kwargs: dict[str, Any]
-    ppo: dict[str, Any]
-
-    @classmethod
-    def load(cls, path: str | Path) -> Recipe:
-        hp = load_hyperparams(path)
-        return cls(n_envs=int(hp.pop("n_envs", 8)), n_timesteps=int(hp.pop("n_timesteps", 100_000)),
-                   normalize=hp.pop("normalize", None), policy=hp.pop("policy", "MlpPolicy"),
-                   env_kwargs=hp.pop("env_kwargs", {}), ppo=hp)
-
-    @property
-    def gamma(self) -> float:
-        return float(self.ppo.get("gamma", 0.99))
 
 
 class Clock:
@@ -354,8 +270,8 @@ def train(**settings: Any) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from .baselines import parse_env_overrides, task_config
-    from .cli import check_out_dir, check_positive
+    from .cli import check_out_dir, check_positive, parse_env_overrides
+    from .envs import task_config
 
     docs, default = field_docs(Args), Args()
     parser = argparse.ArgumentParser(prog="python -m agents.train_ppo", description=__doc__.split("\n\n")[0])

@@ -135,8 +135,8 @@ def sb3_throughput(env_steps: int, seed: int = 0) -> dict[str, float]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from .train_ppo import make_vec_env
-    from .train_sb3 import load_hyperparams
+    from .envs import make_vec_env
+    from .zoo import load_hyperparams
 
     torch.set_num_threads(1)
     hp = load_hyperparams("ppo", "JamDrag-v0")

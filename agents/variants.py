@@ -21,8 +21,9 @@ from typing import Any
 
 import jam_env
 
-from .baselines import TRAIN_SEED, sweep_constant, task_config, tune_threshold_rule
+from .baselines import TRAIN_SEED, sweep_constant, tune_threshold_rule
 from .cli import check_out_dir
+from .envs import task_config
 from .evaluate import EVAL_SEED, evaluate, markdown_table
 
 #: name -> (env keyword arguments, what the variant tests)

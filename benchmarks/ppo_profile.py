@@ -30,7 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from _busy import busy_process, load  # noqa: E402
 
-from agents.train_ppo import HYPERPARAMS, Recipe, make_vec_env  # noqa: E402
+from agents.envs import make_vec_env  # noqa: E402
+from agents.zoo import Recipe  # noqa: E402
 
 SAC_ENVS = 4
 
@@ -43,7 +44,7 @@ def make(algo: str, threads: int, seed: int = 0):
 
     torch.set_num_threads(threads)
     if algo == "PPO":
-        recipe = Recipe.load(HYPERPARAMS)
+        recipe = Recipe.load()
         venv, timed = make_vec_env(recipe.n_envs, seed, recipe.env_kwargs, recipe.normalize, recipe.gamma)
         model = PPO(recipe.policy, venv, seed=seed, device="cpu", verbose=0, **recipe.ppo)
     else:
@@ -83,7 +84,7 @@ def raw_env_rate(num_envs: int, steps: int = 2000) -> float:
 
 def measure(args, label: str) -> list[tuple]:
     rows = []
-    raw = {n: raw_env_rate(n) for n in (Recipe.load(HYPERPARAMS).n_envs, SAC_ENVS)}
+    raw = {n: raw_env_rate(n) for n in (Recipe.load().n_envs, SAC_ENVS)}
     for algo, steps in (("PPO", args.ppo_steps), ("SAC", args.sac_steps)):
         for threads in args.threads:
             r = train_rate(algo, threads, steps)

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import jam_env
+from jam_env.engine.observation import latest_index
 
 pytest.importorskip("stable_baselines3")
 
@@ -25,21 +26,22 @@ from agents.baselines import (  # noqa: E402
     sweep_constant,
 )
 from agents.evaluate import evaluate  # noqa: E402
-from agents.train_ppo import load_hyperparams, train  # noqa: E402
+from agents.train_ppo import train  # noqa: E402
+from agents.zoo import HyperparamError, Recipe, load_hyperparams  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # One rollout of the default hyperparameters (n_envs * n_steps).
-ROLLOUT = int(load_hyperparams()["n_envs"]) * int(load_hyperparams()["n_steps"])
+ROLLOUT = Recipe.load().n_envs * int(Recipe.load().ppo["n_steps"])
 
 
 def test_hyperparams_are_native_yaml(tmp_path):
-    hp = load_hyperparams()
+    hp = load_hyperparams("ppo", "JamDrag-v0")
     assert hp["normalize"] == {"norm_obs": True, "norm_reward": True}
-    assert hp["policy_kwargs"] == {"net_arch": {"pi": [64, 64], "vf": [64, 64]}, "log_std_init": -0.5}
+    assert isinstance(hp["policy_kwargs"], dict) and isinstance(hp["policy_kwargs"]["net_arch"], dict)
     zoo_string = tmp_path / "ppo.yml"
     zoo_string.write_text('JamDrag-v0:\n  policy_kwargs: "dict(net_arch=[64])"\n')
-    with pytest.raises(SystemExit, match="policy_kwargs must be a YAML mapping"):
-        load_hyperparams(zoo_string)
+    with pytest.raises(HyperparamError, match="key 'policy_kwargs' must be dict; got str"):
+        Recipe.load(zoo_string)
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +93,8 @@ def test_resume_after_kill_continues_step_count(tmp_path):
 def test_evaluation_reproduces_numbers(trained):
     out, _ = trained
     baselines = {"constant": {"action": [1.0]},
-                 "rule": {"threshold": 0.3, "low": [-1.0], "high": [1.0], "force_index": 15}}
+                 "rule": {"threshold": 0.3, "low": [-1.0], "high": [1.0],
+                          "force_index": latest_index(16, "force")}}
     runs = [evaluate(model_dir=out, control="velocity", n_episodes=3, seed=555, baselines=baselines,
                      num_envs=3, verbose=False) for _ in range(2)]
     assert runs[0]["controllers"] == runs[1]["controllers"]
@@ -122,7 +125,7 @@ def test_sweep_finds_known_optimum_of_toy_reward():
 
 
 def test_threshold_rule_switches_on_force():
-    rule = ThresholdController(0.5, low=[-1.0], high=[1.0], force_index=15)
+    rule = ThresholdController(0.5, low=[-1.0], high=[1.0], force_index=latest_index(16, "force"))
     obs = np.zeros((2, 19), dtype=np.float32)
     obs[0, 15] = 0.7
     assert rule(obs).tolist() == [[1.0], [-1.0]]
