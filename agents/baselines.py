@@ -57,14 +57,17 @@ class Controller:
 
 @dataclass
 class ConstantController(Controller):
-    """The same action every decision: a fixed K, a fixed v, or both (``action`` in [-1, 1]^dim)."""
+    """The same action every decision: a fixed K, a fixed v, or both (``action`` in [-1, 1]^dim);
+    a 2-d ``action`` gives every sub-environment its own constant (one row each)."""
 
     action: Sequence[float]
     name: str = "constant"
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        a = np.asarray(self.action, dtype=np.float64).reshape(1, -1)
-        return np.repeat(a, obs.shape[0], axis=0)
+        a = np.asarray(self.action, dtype=np.float64)
+        if a.ndim == 2:
+            return a[:obs.shape[0]]
+        return np.repeat(a.reshape(1, -1), obs.shape[0], axis=0)
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "action": [float(x) for x in self.action]}
@@ -115,21 +118,25 @@ class RandomController(Controller):
 # ---------------------------------------------------------------- episodes
 #: Per-episode metrics of ``run_episodes`` (see ``EpisodeStats``).
 METRICS = ("returns", "medium_advance", "relative_advance", "work_per_distance", "mean_force", "spanning",
-           "large", "spanning_per_distance", "large_per_distance", "slip_per_spanning", "slip_max", "stop_travel")
+           "large", "spanning_per_distance", "large_per_distance", "slip_per_spanning", "slip_max", "stop_travel",
+           "medium_k0", "medium_k_t", "settled_K", "cylinder_range", "decisions", "terminated")
+#: Decisions of every episode kept in ``EpisodeStats.early_K`` (how a controller starts).
+EARLY_DECISIONS = 40
 
 
 @dataclass
 class EpisodeStats:
     """Per-episode arrays (length = number of episodes) and the first episode's traces.
 
-    Lengths are in cells, forces normalised as ``(F - F0)/F_scale``; "per distance"
-    means per 1000 cells of the medium's advance *relative to the cylinder*.
+    Lengths are in cells, forces normalised as ``(F - F0)/F_unit``; "per distance"
+    means per 1000 cells of the medium's advance *relative to the cylinder*.  An episode
+    that terminates (the cylinder left the workspace) counts up to its last decision.
     """
 
     returns: np.ndarray
     medium_advance: np.ndarray     # the medium's own advance, sum of v * decision_time
     relative_advance: np.ndarray   # the medium's advance relative to the cylinder: loading + slips
-    work_per_distance: np.ndarray  # excess drag work per relative advance: integral (F-F0) dx / (F_scale * x)
+    work_per_distance: np.ndarray  # excess drag work per relative advance: integral (F-F0) dx / (F_unit * x)
     mean_force: np.ndarray         # time-averaged normalised excess force
     spanning: np.ndarray           # system-spanning avalanches (s = N) per episode
     large: np.ndarray              # avalanches with s >= N/10 per episode
@@ -138,76 +145,114 @@ class EpisodeStats:
     slip_per_spanning: np.ndarray  # mean slip D of a spanning avalanche (cells)
     slip_max: np.ndarray           # largest slip of the episode (cells)
     stop_travel: np.ndarray        # total distance the stop moved, sum |F (1/K_old - 1/K_new)| (cells)
+    medium_k0: np.ndarray          # the episode's medium: k0 ...
+    medium_k_t: np.ndarray         # ... and the collective stiffness k_t = k0*d*H*(H+1)/2
+    settled_K: np.ndarray          # geometric mean of K over the second half of the episode
+    cylinder_range: np.ndarray     # max - min of the cylinder's position from home (cells)
+    decisions: np.ndarray          # decisions played (fewer than the limit if the episode terminated)
+    terminated: np.ndarray         # 1.0 if the episode terminated (the cylinder left the workspace)
     terms: dict[str, np.ndarray]   # summed unweighted reward terms
-    traces: dict[str, np.ndarray]  # first episode, per decision: force, K, v, spanning, large, stop_position
+    traces: dict[str, np.ndarray]  # first episode, per decision: force, K, v, spanning, large, stop/cylinder position
+    early_K: np.ndarray            # every episode's K over its first EARLY_DECISIONS decisions
 
 
-def _finish_batch(acc: dict[str, np.ndarray], f0: float, force_unit: float, n_decisions: int) -> dict[str, np.ndarray]:
+def _finish_batch(acc: dict[str, np.ndarray], f0: float, force_unit: float) -> dict[str, np.ndarray]:
     rel = acc["relative_advance"]
     per_km = np.where(rel > 0, 1000.0 / np.maximum(rel, 1e-300), np.nan)
+    late = np.maximum(acc["late_n"], 1)
     return {"returns": acc["returns"], "medium_advance": acc["medium_advance"], "relative_advance": rel,
             "work_per_distance": np.where(rel > 0, excess_work.py_func(acc["work"], rel, f0)
                                           / (force_unit * np.maximum(rel, 1e-300)), np.nan),
-            "mean_force": acc["force_time"] / n_decisions, "spanning": acc["spanning"], "large": acc["large"],
-            "spanning_per_distance": acc["spanning"] * per_km, "large_per_distance": acc["large"] * per_km,
+            "mean_force": acc["force_time"] / np.maximum(acc["decisions"], 1), "spanning": acc["spanning"],
+            "large": acc["large"], "spanning_per_distance": acc["spanning"] * per_km,
+            "large_per_distance": acc["large"] * per_km,
             "slip_per_spanning": np.where(acc["spanning"] > 0, acc["spanning_slip"] / np.maximum(acc["spanning"], 1),
                                           np.nan),
-            "slip_max": acc["slip_max"], "stop_travel": acc["stop_travel"]}
+            "slip_max": acc["slip_max"], "stop_travel": acc["stop_travel"], "medium_k0": acc["medium_k0"],
+            "medium_k_t": acc["medium_k_t"], "settled_K": np.exp(acc["late_logK"] / late),
+            "cylinder_range": acc["cyl_max"] - acc["cyl_min"], "decisions": acc["decisions"],
+            "terminated": acc["terminated"]}
 
 
 def run_episodes(controller: Controller, *, n_episodes: int, seed: int, num_envs: int = 16,
-                 max_episode_steps: int = jam_env.MAX_EPISODE_STEPS,
-                 progress_bar: Any = None,
-                 **env_kwargs: Any) -> EpisodeStats:
-    """Play ``n_episodes`` full episodes; episode ``i`` uses seed ``seed + i`` (deterministic).
+                 max_episode_steps: int = jam_env.MAX_EPISODE_STEPS, media: Sequence[float] | None = None,
+                 progress_bar: Any = None, **env_kwargs: Any) -> EpisodeStats:
+    """Play ``n_episodes`` episodes; episode ``i`` uses seed ``seed + i`` and, if ``media`` is given, the
+    medium ``k0 = media[i]`` (else the env draws it from its prior, or plays its scene): deterministic.
 
     Every controller is called as ``controller.act(env, obs)``: feedback rules read only the
-    observation, the planner reads the env itself (``agents.oracle``).
+    observation, the planner and the clairvoyant read the env itself (privileged).
     """
     config = task_config(env_kwargs)
+    if media is not None and len(media) != n_episodes:
+        raise ValueError(f"media must give one k0 per episode ({n_episodes}); got {len(media)}")
     f0 = config.force_offset
+    half = max_episode_steps // 2
     per_episode: dict[str, list[np.ndarray]] = {k: [] for k in METRICS}
     terms: dict[str, list[np.ndarray]] = {t: [] for t in jam_env.REWARD_TERMS}
-    traces: dict[str, list[float]] = {k: [] for k in ("force", "K", "v", "spanning", "large", "stop_position")}
+    traces: dict[str, list[float]] = {k: [] for k in ("force", "K", "v", "spanning", "large", "stop_position",
+                                                      "cylinder_position")}
+    early: list[np.ndarray] = []
     controller.reset(seed)
     for start in range(0, n_episodes, num_envs):
         n = min(num_envs, n_episodes - start)
         env = jam_env.JamDragVectorEnv(n, max_episode_steps=max_episode_steps, **env_kwargs)
-        obs, _ = env.reset(seed=seed + start)
+        options = None if media is None else {"medium": {"k0": np.asarray(media[start:start + n], dtype=float)}}
+        obs, info = env.reset(seed=seed + start, options=options)
         controller.start_batch(env)
         acc = {k: np.zeros(n) for k in ("returns", "medium_advance", "relative_advance", "work", "force_time",
-                                        "spanning", "large", "spanning_slip", "slip_max", "stop_travel")}
+                                        "spanning", "large", "spanning_slip", "slip_max", "stop_travel",
+                                        "late_logK", "late_n", "cyl_max", "cyl_min", "decisions", "terminated")}
+        acc["medium_k0"], acc["medium_k_t"] = info["medium_k0"].copy(), info["medium_k_t"].copy()
         tsum = {t: np.zeros(n) for t in jam_env.REWARD_TERMS}
-        for _ in range(max_episode_steps):
+        early_K = np.full((n, EARLY_DECISIONS), np.nan)
+        alive = np.ones(n, dtype=bool)
+        for t in range(max_episode_steps):
             actions = np.clip(np.asarray(controller.act(env, obs), dtype=np.float64), -1.0, 1.0)
-            obs, rewards, _terminated, _truncated, info = env.step(actions.reshape(n, -1))
-            acc["returns"] += rewards
-            acc["medium_advance"] += info["v"] * config.decision_time
-            acc["relative_advance"] += info["relative_advance"]
-            acc["work"] += info["work"]
-            acc["force_time"] += normalised_force.py_func(info["mean_force"], f0, config.force_unit)
-            acc["spanning"] += info["avalanche_spanning"]
-            acc["large"] += info["avalanche_large"]
-            acc["spanning_slip"] += info["avalanche_spanning_slip_sum"]
-            acc["slip_max"] = np.maximum(acc["slip_max"], info["avalanche_slip_max"])
-            acc["stop_travel"] += np.abs(info["stop_displacement"])
-            for t in jam_env.REWARD_TERMS:
-                tsum[t] += info[f"reward_{t}"]
-            if start == 0:
+            obs, rewards, terminated, _truncated, info = env.step(actions.reshape(n, -1))
+            w = alive.astype(np.float64)  # what a finished episode's autoreset brings in is not counted
+            acc["returns"] += w * rewards
+            acc["decisions"] += w
+            acc["medium_advance"] += w * info["v"] * config.decision_time
+            acc["relative_advance"] += w * info["relative_advance"]
+            acc["work"] += w * info["work"]
+            acc["force_time"] += w * normalised_force.py_func(info["mean_force"], f0, config.force_unit)
+            acc["spanning"] += w * info["avalanche_spanning"]
+            acc["large"] += w * info["avalanche_large"]
+            acc["spanning_slip"] += w * info["avalanche_spanning_slip_sum"]
+            acc["slip_max"] = np.where(alive, np.maximum(acc["slip_max"], info["avalanche_slip_max"]), acc["slip_max"])
+            acc["stop_travel"] += w * np.abs(info["stop_displacement"])
+            cyl = info["cylinder_position"]
+            acc["cyl_max"] = np.where(alive, np.maximum(acc["cyl_max"], cyl), acc["cyl_max"])
+            acc["cyl_min"] = np.where(alive, np.minimum(acc["cyl_min"], cyl), acc["cyl_min"])
+            if t >= half:
+                acc["late_logK"] += w * np.log(info["K"])
+                acc["late_n"] += w
+            if t < EARLY_DECISIONS:
+                early_K[:, t] = np.where(alive, info["K"], np.nan)
+            for term in jam_env.REWARD_TERMS:
+                tsum[term] += w * info[f"reward_{term}"]
+            if start == 0 and alive[0]:
                 traces["force"].append(float(normalised_force.py_func(info["force"][0], f0, config.force_unit)))
                 for key, name in (("K", "K"), ("v", "v"), ("spanning", "avalanche_spanning"),
-                                  ("large", "avalanche_large"), ("stop_position", "stop_position")):
+                                  ("large", "avalanche_large"), ("stop_position", "stop_position"),
+                                  ("cylinder_position", "cylinder_position")):
                     traces[key].append(float(info[name][0]))
+            acc["terminated"] = np.where(alive & terminated, 1.0, acc["terminated"])
+            alive &= ~terminated
             if progress_bar is not None:
                 progress_bar.update(n)
+            if not alive.any():
+                break
         env.close()
-        for k, v in _finish_batch(acc, f0, config.force_unit, max_episode_steps).items():
+        for k, v in _finish_batch(acc, f0, config.force_unit).items():
             per_episode[k].append(v)
-        for t in jam_env.REWARD_TERMS:
-            terms[t].append(tsum[t])
+        for term in jam_env.REWARD_TERMS:
+            terms[term].append(tsum[term])
+        early.append(early_K)
     cat = {k: np.concatenate(v) for k, v in per_episode.items()}
     return EpisodeStats(**cat, terms={t: np.concatenate(v) for t, v in terms.items()},
-                        traces={k: np.array(v) for k, v in traces.items()})
+                        traces={k: np.array(v) for k, v in traces.items()}, early_K=np.concatenate(early))
 
 
 # ------------------------------------------------------------------- sweeps

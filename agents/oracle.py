@@ -78,17 +78,31 @@ class PlannerController(Controller):
 
     def __init__(self, env_kwargs: dict[str, Any], *, horizon: int = 2,
                  levels: Sequence[float] = (-1.0, 0.0, 1.0), candidates: str = "two_segment", switch: int = 1,
-                 max_episode_steps: int = jam_env.MAX_EPISODE_STEPS, shrink: bool = True) -> None:
+                 max_episode_steps: int = jam_env.MAX_EPISODE_STEPS, shrink: bool = True,
+                 around: Any = None, value_per_decision: float = 0.5, margin: float = 0.5) -> None:
         self.horizon = check_int("horizon", horizon, 1, MAX_HORIZON)
         self.switch = check_int("switch", switch, 1, MAX_HORIZON)
         levels = [float(x) for x in levels]
-        if not levels or not all(np.isfinite(x) and -1.0 <= x <= 1.0 for x in levels):
-            raise ValueError(f"levels must be a non-empty list of numbers in [-1, 1]; got {levels!r}")
+        span = 1.0 if around is None else 4.0
+        if not levels or not all(np.isfinite(x) and -span <= x <= span for x in levels):
+            raise ValueError(f"levels must be a non-empty list of numbers in [-{span:g}, {span:g}]; got {levels!r}")
+        #: With ``around`` (an ``agents.media.ConstantTable``) the levels are decades of ``K`` about each
+        #: episode's best constant ``K*(k_t)`` (the planner sees the medium): stiffness control only.
+        self.around = around
+        #: What a sequence that ends the episode (the cylinder leaves the workspace) loses per decision left
+        #: in the episode: about what a decision earns, so that the planner does not trade the rest of the
+        #: episode for a gain inside its horizon.
+        self.value_per_decision = float(value_per_decision)
+        #: A sequence that leaves the cylinder further than ``margin`` of the workspace from home counts as
+        #: ending the episode too: the horizon is short, and a cylinder at the edge has nowhere left to go.
+        self.margin = float(margin)
         if candidates not in CANDIDATE_KINDS:
             raise ValueError(f"candidates must be one of {CANDIDATE_KINDS}; got {candidates!r}")
         self.config = task_config(env_kwargs)
         dim = self.config.action_dim
         count = (len(levels) ** dim) ** (self.horizon if candidates == "exhaustive" else 2)
+        if around is not None and self.config.control != "stiffness":
+            raise ValueError("a planner around K* plays stiffness control only")
         if count > MAX_CANDIDATES:
             raise ValueError(f"{count} candidate sequences per episode (levels={len(levels)}, horizon={self.horizon}, "
                              f"candidates={candidates!r}) exceed the limit of {MAX_CANDIDATES}")
@@ -103,7 +117,9 @@ class PlannerController(Controller):
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "horizon": self.horizon, "levels": self.levels, "candidates": self.candidates,
-                "switch": self.switch, "n_candidates": int(self.sequences.shape[0])}
+                "switch": self.switch, "n_candidates": int(self.sequences.shape[0]),
+                "value_per_decision": self.value_per_decision, "margin": self.margin,
+                "around": None if self.around is None else "K*(k_t) of the episode's medium"}
 
     def start_batch(self, env: Any) -> None:
         n = env.num_envs * self.sequences.shape[0]
@@ -120,16 +136,32 @@ class PlannerController(Controller):
         if self.shrink:
             horizon = max(1, min(horizon, self.max_episode_steps - self._decision))
         plan.clone_from(env, np.repeat(np.arange(n_episodes), n_cand))
+        sequences = self._episode_sequences(env)  # (n_episodes, n_cand, horizon, dim)
         totals = np.zeros(n_episodes * n_cand)
         alive = np.ones(n_episodes * n_cand, dtype=np.bool_)
+        workspace = self.config.workspace
         for t in range(horizon):
-            actions = np.tile(self.sequences[:, t, :], (n_episodes, 1))
-            _, rewards, terminated, _, _ = plan.step(actions)
+            actions = sequences[:, :, t, :].reshape(n_episodes * n_cand, dim)
+            _, rewards, terminated, _, info = plan.step(actions)
             totals += np.where(alive, rewards, 0.0)
+            ended = alive & terminated
+            if workspace is not None and t == horizon - 1:
+                ended |= alive & (np.abs(info["cylinder_position"]) > self.margin * workspace)
+            totals[ended] -= self.value_per_decision * max(0, self.max_episode_steps - self._decision - t - 1)
             alive &= ~terminated
         best = totals.reshape(n_episodes, n_cand).argmax(axis=1)
         self._decision += 1
-        return self.sequences[best, 0, :]
+        return sequences[np.arange(n_episodes), best, 0, :]
+
+    def _episode_sequences(self, env: Any) -> np.ndarray:
+        """Every episode's candidate sequences as actions: the levels themselves, or decades about ``K*``."""
+        n_episodes = env.num_envs
+        if self.around is None:
+            return np.broadcast_to(self.sequences, (n_episodes, *self.sequences.shape))
+        from .media import action_for_K
+
+        K_star = self.around.K_star(env.unwrapped._batch.medium_info[:, -1])
+        return action_for_K(self.env_kwargs, K_star[:, None, None, None] * 10.0 ** self.sequences[None])
 
 
 def main(argv: Sequence[str] | None = None) -> int:

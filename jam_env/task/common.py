@@ -127,11 +127,13 @@ def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]
     return options
 
 
-def medium_option(config: TaskConfig, options: dict[str, Any]) -> tuple[float, ...] | None:
-    """The medium that ``options["medium"]`` (``{field: value}``) fixes for one reset, or None.
+def medium_option(config: TaskConfig, options: dict[str, Any], num_envs: int | None = None) -> Any:
+    """The medium that ``options["medium"]`` (``{field: value}``) fixes for a reset, or None.
 
-    Fields left out keep the scene's value; ``InvalidArgumentError`` for an unknown field or a
-    value outside the prior.
+    Fields left out keep the scene's value.  For the vector env (``num_envs`` given) a value may
+    also be an array of one value per sub-environment; the result is then a list of one medium
+    per sub-environment.  ``InvalidArgumentError`` for an unknown field, a wrong shape or a value
+    outside the prior; nothing is changed before every value is checked.
     """
     if "medium" not in options:
         return None
@@ -142,13 +144,26 @@ def medium_option(config: TaskConfig, options: dict[str, Any]) -> tuple[float, .
     unknown = set(medium) - set(MEDIUM_FIELDS)
     if unknown:
         raise InvalidArgumentError(f"options['medium'] has unknown fields {sorted(unknown)}; allowed: {MEDIUM_FIELDS}")
-    values = dict(zip(MEDIUM_FIELDS, config.medium_values(config.params)))
+    n = 1 if num_envs is None else num_envs
+    columns = {name: np.full(n, value) for name, value in zip(MEDIUM_FIELDS, config.medium_values(config.params))}
+    per_env = False
     for name, value in medium.items():
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        if num_envs is not None and isinstance(value, (np.ndarray, list, tuple)):
+            array = np.asarray(value)
+            if array.shape != (num_envs,) or array.dtype.kind not in "fiu":
+                raise InvalidArgumentError(f"options['medium'][{name!r}] must be a real number or {num_envs} real "
+                                           f"numbers (one per sub-environment); got {value!r}")
+            columns[name] = array.astype(np.float64)
+            per_env = True
+        elif isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise InvalidArgumentError(f"options['medium'][{name!r}] must be a real number; got {value!r}")
-        values[name] = float(value)
-    chosen = tuple(values[name] for name in MEDIUM_FIELDS)
-    config.medium_params(chosen)  # inside the prior, or InvalidArgumentError naming the field
+        else:
+            columns[name] = np.full(n, float(value))
+    chosen = [tuple(float(columns[name][e]) for name in MEDIUM_FIELDS) for e in range(n)]
+    for medium_values in chosen if per_env else chosen[:1]:
+        config.medium_params(medium_values)  # inside the prior, or InvalidArgumentError naming the field
+    if num_envs is None:
+        return chosen[0]
     return chosen
 
 

@@ -138,7 +138,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         Every argument is checked before anything changes (``ValueError`` naming it).
         """
         options = check_options(options, ("reset_mask", "medium"))
-        fixed = medium_option(self.config, options)
+        fixed = medium_option(self.config, options, self.num_envs)
         mask = np.ones(self.num_envs, dtype=np.bool_)
         if "reset_mask" in options:
             mask = options["reset_mask"]
@@ -309,13 +309,13 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             infos[key][~mask] = 0
         return infos
 
-    def _run(self, actions: np.ndarray, mode: np.ndarray, fixed_medium: tuple[float, ...] | None = None) -> None:
+    def _run(self, actions: np.ndarray, mode: np.ndarray, fixed_medium: list[tuple[float, ...]] | None = None) -> None:
         """Run the batch kernel; ``mode[e]`` is ``MODE_SKIP``, ``MODE_STEP`` or ``MODE_RESET``.
 
         A sub-env that resets draws its key, its sawtooth phase and (with a prior) its medium from
-        its own generator, in that order, as ``JamDragEnv.reset`` does; ``fixed_medium`` replaces
-        the medium draw.  ``self._step_modes`` (every sub-env steps) is the common case: nothing
-        to seed or reset.
+        its own generator, in that order, as ``JamDragEnv.reset`` does; ``fixed_medium`` (one medium
+        per sub-environment) replaces the medium draw.  ``self._step_modes`` (every sub-env steps) is
+        the common case: nothing to seed or reset.
         """
         b = self._batch
         plain_step = mode is self._step_modes
@@ -327,7 +327,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 rng = self._rngs[e]
                 b.keys[e] = np.uint64(seed_key(np.uint64(int(rng.integers(0, 2**63)))))
                 phases[e] = rng.random()
-                medium = fixed_medium if fixed_medium is not None else self.config.draw_medium(rng)
+                medium = fixed_medium[e] if fixed_medium is not None else self.config.draw_medium(rng)
                 if medium is not None:
                     b.set_medium(e, medium)
         args = b.kernel_args(actions, mode, phases)

@@ -1,0 +1,278 @@
+"""The hidden medium of ``JamDrag-v0``: media grids over the prior, each medium's best constant ``K*``,
+and the controllers built on it.
+
+* ``constant_table`` plays every constant ``K`` of a grid in every medium of a grid (common random
+  numbers: episode ``e`` of every cell uses seed ``seed + e``) and keeps the returns;
+  ``ConstantTable`` reads the best single constant over the prior (the best any constant holder
+  can do without knowing the medium) and ``K*`` per medium, interpolated in ``log K*`` against
+  ``log k_t`` between the grid's media.
+* ``ClairvoyantController`` is told the medium (it reads the env, privileged) and holds ``K*(k_t)``:
+  the bound of a constant holder.
+* ``ProbeController`` reads the medium from the force.  A holder feels the grains only when it is
+  about as stiff as they are: below ``K ~ 0.35 k_t`` the drag is a sawtooth of system-spanning
+  avalanches whose decision-mean normalised force stays near 0.42-0.46, above ``K ~ 0.6 k_t`` no
+  avalanche spans and the force hovers near 0.65.  The rule bisects ``log k_t`` over the prior:
+  each probe decision holds ``K = x_c*k_t_mid`` and asks whether the decision-mean force passed
+  ``threshold``; after ``n_probe`` decisions it commits to ``K*`` of the bisection's middle.
+
+The media grids: ``media_grid(n, offset)`` puts one medium in each of ``n`` equal bins of
+``log k0`` at the fraction ``offset`` of the bin; the baselines are tuned at ``TRAIN_OFFSET`` and
+every controller is evaluated at ``EVAL_OFFSET`` (held-out media, as the seeds are held out).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import jam_env
+from jam_env.engine.observation import feature_slices, latest_index
+
+from .baselines import Controller, run_episodes
+from .envs import task_config
+
+#: Where in each bin of log k0 the tuning media and the evaluation media sit.
+TRAIN_OFFSET = 0.25
+EVAL_OFFSET = 0.5
+
+
+def prior_k0(env_kwargs: dict[str, Any]) -> tuple[float, float]:
+    """``(low, high)`` of the task's ``k0`` (the scene's value twice without a prior)."""
+    return task_config(env_kwargs).prior_bounds()["k0"]
+
+
+def media_grid(env_kwargs: dict[str, Any], n: int, offset: float) -> list[float]:
+    """``n`` media ``k0`` log-spaced over the prior: one per equal bin of ``log k0``, at ``offset`` in it."""
+    lo, hi = prior_k0(env_kwargs)
+    return [float(lo * (hi / lo) ** ((i + offset) / n)) for i in range(n)]
+
+
+def action_for_K(env_kwargs: dict[str, Any], K: Any) -> Any:
+    """The action in [-1, 1] that sets ``K`` (the inverse of the env's log-scale mapping; clipped);
+    a float for a number, an array for an array."""
+    lo, hi = task_config(env_kwargs).K_range
+    a = np.clip(2.0 * np.log(np.asarray(K, dtype=float) / lo) / math.log(hi / lo) - 1.0, -1.0, 1.0)
+    return float(a) if a.ndim == 0 else a
+
+
+def K_grid(env_kwargs: dict[str, Any], per_decade: int = 8) -> list[float]:
+    """Log-spaced ``K`` over the task's ``K_range``, ``per_decade`` per decade, both ends included."""
+    lo, hi = task_config(env_kwargs).K_range
+    n = max(2, int(round(per_decade * math.log10(hi / lo))) + 1)
+    return [float(k) for k in np.geomspace(lo, hi, n)]
+
+
+@dataclass
+class ConstantTable:
+    """Returns of constant holders: ``returns[m, k, e]`` for medium ``media[m]``, ``K[k]`` and episode ``e``."""
+
+    media: list[float]
+    k_t: list[float]
+    K: list[float]
+    returns: np.ndarray
+
+    def mean(self) -> np.ndarray:
+        """Mean return per (medium, K)."""
+        return self.returns.mean(axis=2)
+
+    def best_K(self) -> np.ndarray:
+        """``K*`` of every medium of the grid (the K of highest mean return)."""
+        return np.asarray(self.K)[np.argmax(self.mean(), axis=1)]
+
+    def best_single(self) -> tuple[float, float]:
+        """The one constant best over the prior (equal weight per medium: the grid is log-uniform) and its
+        mean return."""
+        over_prior = self.mean().mean(axis=0)
+        k = int(np.argmax(over_prior))
+        return float(self.K[k]), float(over_prior[k])
+
+    def clairvoyant_mean(self) -> float:
+        """Mean over the grid's media of each medium's best constant's return."""
+        return float(self.mean().max(axis=1).mean())
+
+    def K_star(self, k_t: Any) -> np.ndarray:
+        """``K*`` at collective stiffness ``k_t``: piecewise linear in ``log K*`` against ``log k_t`` between the
+        grid's media (constant beyond its ends)."""
+        return np.exp(np.interp(np.log(np.asarray(k_t, dtype=float)), np.log(self.k_t), np.log(self.best_K())))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"media": list(self.media), "k_t": list(self.k_t), "K": list(self.K),
+                "returns": self.returns.tolist(), "best_K": self.best_K().tolist(),
+                "best_single": list(self.best_single()), "clairvoyant_mean": self.clairvoyant_mean()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ConstantTable:
+        return cls(media=list(d["media"]), k_t=list(d["k_t"]), K=list(d["K"]), returns=np.asarray(d["returns"]))
+
+
+def constant_table(env_kwargs: dict[str, Any], media: Sequence[float], K_values: Sequence[float], *,
+                   n_episodes: int, seed: int, max_envs: int = 256, progress_bar: Any = None,
+                   max_episode_steps: int = jam_env.MAX_EPISODE_STEPS) -> ConstantTable:
+    """Play every ``K`` in every medium ``n_episodes`` times (episode ``e``: seed ``seed + e``, the same for
+    every cell); one vector env per medium holds every (K, episode) pair."""
+    actions = np.repeat(action_for_K(env_kwargs, np.asarray(K_values, dtype=float)), n_episodes)[:, None]
+    returns = np.zeros((len(media), len(K_values), n_episodes))
+    k_t = []
+    n_cells = len(K_values) * n_episodes
+    for m, k0 in enumerate(media):
+        got = []
+        for start in range(0, n_cells, max_envs):
+            rows = actions[start:start + max_envs]
+            seeds = [seed + (start + i) % n_episodes for i in range(len(rows))]
+            got.append(_play_constants(env_kwargs, rows, seeds, k0, max_episode_steps, progress_bar))
+        r = np.concatenate(got)
+        returns[m] = r.reshape(len(K_values), n_episodes)
+        k_t.append(k0 * task_config(env_kwargs).params.depth_sum)
+    return ConstantTable(media=[float(k) for k in media], k_t=[float(x) for x in k_t], K=[float(k) for k in K_values],
+                         returns=returns)
+
+
+def _play_constants(env_kwargs, actions, seeds, k0, max_episode_steps, progress_bar) -> np.ndarray:
+    """Returns of sub-env ``i`` holding ``actions[i]`` from seed ``seeds[i]`` in medium ``k0``."""
+    n = len(actions)
+    env = jam_env.JamDragVectorEnv(n, max_episode_steps=max_episode_steps, **env_kwargs)
+    env.reset(seed=list(seeds), options={"medium": {"k0": float(k0)}} if "medium_prior" in env_kwargs else None)
+    total = np.zeros(n)
+    alive = np.ones(n, dtype=bool)
+    for _ in range(max_episode_steps):
+        _, rewards, terminated, _, _ = env.step(actions)
+        total += alive * rewards
+        alive &= ~terminated
+        if progress_bar is not None:
+            progress_bar.update(n)
+        if not alive.any():
+            break
+    env.close()
+    return total
+
+
+@dataclass
+class ClairvoyantController(Controller):
+    """Told the medium (it reads the env's ``medium_info``, privileged), it holds that medium's ``K*`` all along."""
+
+    table: ConstantTable
+    env_kwargs: dict[str, Any]
+    name: str = "clairvoyant constant"
+
+    def act(self, env: Any, obs: np.ndarray) -> np.ndarray:
+        k_t = env.unwrapped._batch.medium_info[:, -1]
+        return action_for_K(self.env_kwargs, self.table.K_star(k_t))[:, None]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:  # pragma: no cover - act() is the interface
+        raise TypeError("the clairvoyant constant needs the env: call act(env, obs)")
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "K_star": dict(zip([f"{k:.4g}" for k in self.table.k_t],
+                                                      self.table.best_K().tolist()))}
+
+
+@dataclass
+class ProbeController(Controller):
+    """Probe-then-commit: ``n_probe`` bisection decisions on ``log k_t``, then ``K*`` of the estimate.
+
+    Probe decision ``i`` holds ``K_i = x_c*k_t_mid`` (``k_t_mid`` the geometric middle of the interval
+    still possible, clipped to ``K_range``); a decision-mean normalised force above ``threshold`` says
+    ``K_i`` was above the medium's crossover (no spanning avalanche), so ``k_t < K_i/x_c``; below it,
+    ``k_t > K_i/x_c``.  It reads the observation only: the newest decision-mean force reading.
+    """
+
+    table: ConstantTable
+    env_kwargs: dict[str, Any]
+    n_probe: int = 5
+    threshold: float = 0.53
+    x_c: float = 0.4
+    name: str = "probe-then-commit rule"
+    _lo: np.ndarray = field(default=None, repr=False)
+    _hi: np.ndarray = field(default=None, repr=False)
+    _K: np.ndarray = field(default=None, repr=False)
+    _t: int = field(default=0, repr=False)
+
+    def __post_init__(self) -> None:
+        config = task_config(self.env_kwargs)
+        lo, hi = config.prior_bounds()["k0"]
+        depth_sum = config.params.depth_sum
+        self._bounds = (math.log(lo * depth_sum), math.log(hi * depth_sum))
+        self._K_range = config.K_range
+        self._mean_index = latest_index(config.history_length, "mean_force")
+
+    def start_batch(self, env: Any) -> None:
+        n = env.num_envs
+        self._lo = np.full(n, self._bounds[0])
+        self._hi = np.full(n, self._bounds[1])
+        self._K = np.zeros(n)
+        self._t = 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self._t > 0 and self._t <= self.n_probe:  # read the last probe
+            above = obs[:, self._mean_index] > self.threshold
+            edge = np.log(self._K / self.x_c)
+            self._hi = np.where(above, np.minimum(self._hi, edge), self._hi)
+            self._lo = np.where(above, self._lo, np.maximum(self._lo, edge))
+            self._lo = np.minimum(self._lo, self._hi)
+        mid = np.exp(0.5 * (self._lo + self._hi))
+        if self._t < self.n_probe:
+            self._K = np.clip(self.x_c * mid, *self._K_range)
+        else:
+            self._K = self.table.K_star(mid)
+        self._t += 1
+        return action_for_K(self.env_kwargs, self._K)[:, None]
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "n_probe": self.n_probe, "threshold": self.threshold, "x_c": self.x_c}
+
+
+def tune_probe(table: ConstantTable, env_kwargs: dict[str, Any], *, media: Sequence[float], seed: int,
+               n_probes: Sequence[int] = (3, 4, 5, 6), thresholds: Sequence[float] = (0.5, 0.53, 0.56),
+               num_envs: int = 64) -> dict[str, Any]:
+    """The probe rule's ``(n_probe, threshold)`` of highest mean return over ``media`` (training seeds)."""
+    best, scores = None, []
+    for n_probe in n_probes:
+        for threshold in thresholds:
+            rule = ProbeController(table, env_kwargs, n_probe=n_probe, threshold=threshold)
+            r = float(run_episodes(rule, n_episodes=len(media), seed=seed, media=media, num_envs=num_envs,
+                                   **env_kwargs).returns.mean())
+            scores.append({"n_probe": n_probe, "threshold": threshold, "return": r})
+            if best is None or r > best["return"]:
+                best = scores[-1]
+    return {**best, "candidates": scores}
+
+
+@dataclass
+class WorkspaceController(Controller):
+    """Uses the workspace on purpose, to measure what that is worth (the boundary term): it holds ``K*(k_t)``
+    (told the medium, like the clairvoyant) but, until the cylinder is ``reach`` of the workspace from home,
+    swings ``K`` by ``factor`` with the force: ``direction=-1`` pulls the cylinder against the medium (stiff
+    while the force is low and the grains load, soft where the avalanches come: each slip takes it back
+    further than the loading carried it), ``direction=+1`` lets it ride along (the reverse)."""
+
+    table: ConstantTable
+    env_kwargs: dict[str, Any]
+    direction: int = -1
+    factor: float = 4.0
+    threshold: float = 0.5
+    reach: float = 0.9
+    name: str = "workspace pull"
+
+    def __post_init__(self) -> None:
+        config = task_config(self.env_kwargs)
+        slices = feature_slices(config.history_length)
+        self._force, self._cylinder = slices["force"].stop - 1, slices["cylinder"].start
+
+    def act(self, env: Any, obs: np.ndarray) -> np.ndarray:
+        K = self.table.K_star(env.unwrapped._batch.medium_info[:, -1])
+        high = obs[:, self._force] > self.threshold
+        stiffen = high if self.direction > 0 else ~high
+        swing = np.where(stiffen, self.factor, 1.0 / self.factor)
+        go = self.direction * obs[:, self._cylinder] < self.reach
+        return action_for_K(self.env_kwargs, np.where(go, K * swing, K))[:, None]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:  # pragma: no cover - act() is the interface
+        raise TypeError("the workspace controller needs the env: call act(env, obs)")
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "direction": self.direction, "factor": self.factor, "threshold": self.threshold,
+                "reach": self.reach}
