@@ -92,6 +92,8 @@ class Args:
     """total training steps, counting those of resumed segments (default: ppo.yml's n_timesteps)"""
     seed: int = 0
     """seed of the policy and of the env's episodes"""
+    task: str = ENV_ID
+    """registered task id (its keyword arguments, then ppo.yml's env_kwargs, then env_kwargs)"""
     control: str = "stiffness"
     """what the agent sets: stiffness, velocity or both"""
     env_kwargs: dict[str, Any] | None = None
@@ -227,14 +229,15 @@ def train(**settings: Any) -> dict[str, Any]:
     torch.set_num_threads(args.torch_threads)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    recipe = Recipe.load(args.hyperparams)
-    env_kwargs = {**recipe.env_kwargs, **(args.env_kwargs or {}), "control": args.control}
+    recipe = Recipe.load(args.hyperparams, args.task)
+    env_kwargs = {**jam_env.TASK_IDS[args.task], **recipe.env_kwargs, **(args.env_kwargs or {}),
+                  "control": args.control}
     total = int(args.timesteps if args.timesteps is not None else recipe.n_timesteps)
 
     state = resumed_state(args, env_kwargs)
     model, venv, timed = build_model(args, recipe, env_kwargs, state)
     state["config"] = json.loads(json.dumps({
-        "env_id": ENV_ID, "env_kwargs": env_kwargs, "seed": args.seed, "n_envs": recipe.n_envs,
+        "env_id": args.task, "env_kwargs": env_kwargs, "seed": args.seed, "n_envs": recipe.n_envs,
         "normalize": recipe.normalize, "policy": recipe.policy, "hyperparams": recipe.ppo, "timesteps": total}))
     state["num_timesteps"] = start = int(model.num_timesteps)
     bar = None
@@ -262,7 +265,7 @@ def train(**settings: Any) -> dict[str, Any]:
         model.save(out / MODEL_FILE)
         if hasattr(venv, "obs_rms"):
             venv.save(str(out / NORM_FILE))
-        plot_learning_curve(state["curve"], out / "learning_curve.png", f"PPO on {ENV_ID}, control={args.control}")
+        plot_learning_curve(state["curve"], out / "learning_curve.png", f"PPO on {args.task}, control={args.control}")
     result = summarise(state, interrupted)
     (out / "training.json").write_text(json.dumps(result, indent=2))
     venv.close()
@@ -278,6 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--timesteps", type=int, default=default.timesteps, help=docs["timesteps"])
     parser.add_argument("--seed", type=int, default=default.seed, help=docs["seed"])
     parser.add_argument("--out", default=str(default.out), help=docs["out"])
+    parser.add_argument("--task", default=default.task, choices=sorted(jam_env.TASK_IDS), help=docs["task"])
     parser.add_argument("--control", default=default.control, choices=jam_env.CONTROLS, help=docs["control"])
     parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
                         help=docs["env_kwargs"] + "; a JSON value, e.g. decision_time=5 (repeatable)")
@@ -295,10 +299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--hyperparams {args.hyperparams!r} is not a file")
     env_kwargs = parse_env_overrides(args.env_kwarg)
     try:
-        task_config({**env_kwargs, "control": args.control})
+        task_config({**jam_env.TASK_IDS[args.task], **env_kwargs, "control": args.control})
     except ValueError as err:
         parser.error(f"--env-kwarg: {err}")
-    result = train(out=args.out, timesteps=args.timesteps, seed=args.seed, control=args.control,
+    result = train(out=args.out, timesteps=args.timesteps, seed=args.seed, task=args.task, control=args.control,
                    env_kwargs=env_kwargs, resume=args.resume,
                    checkpoint_every=args.checkpoint_every, hyperparams=args.hyperparams,
                    tensorboard=args.tensorboard, progress=not args.no_progress, torch_threads=args.threads)
