@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import jam_env
+from jam_env.cli import output_dir_problem
 
 from .baselines import parse_env_overrides, task_config
 
@@ -24,10 +25,13 @@ def check_positive(parser: argparse.ArgumentParser, args: argparse.Namespace, fl
 
 
 def check_out_dir(parser: argparse.ArgumentParser, value: str) -> Path:
-    """``--out`` must be an existing directory or a new name in an existing directory."""
+    """``--out`` must be a directory or a path that can be created (missing parents too; the tool creates them)."""
     out = Path(value)
-    if not value or out.exists() and not out.is_dir() or not out.resolve().parent.is_dir():
-        parser.error(f"--out {value!r} must be a directory or a new name in an existing directory")
+    if not value:
+        parser.error("--out must be a directory path; got an empty string")
+    problem = output_dir_problem(out)
+    if problem:
+        parser.error(f"--out: {problem}")
     return out
 
 

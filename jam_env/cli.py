@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -44,18 +45,35 @@ def positive_int(text: str) -> int:
     return value
 
 
+def output_dir_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be an output directory, or ``None`` if it can.
+
+    It may exist (as a directory) or not: the command creates it and any missing parents.  Refused: a path
+    that is a file, or whose nearest existing ancestor is a file or cannot be written.  Nothing is left
+    behind by the check.
+    """
+    if path.exists() and not path.is_dir():
+        return f"{str(path)!r} exists and is not a directory"
+    ancestor = Path(os.path.abspath(path))
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        return f"{str(ancestor)!r} is not a directory, so {str(path)!r} cannot be created"
+    try:
+        tempfile.TemporaryFile(dir=ancestor).close()  # a real write: permission bits do not bind root
+    except OSError as err:
+        return f"{str(ancestor)!r} is not writable ({err.strerror or err}), so {str(path)!r} cannot be used"
+    return None
+
+
 def output_dir(text: str) -> Path:
-    """An output directory: created if missing, but its parent must exist; never an existing file."""
+    """An output directory: created with its missing parents when the command runs; never a file."""
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a directory path, got an empty string")
     path = Path(text)
-    if path.exists() and not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} exists and is not a directory")
-    parent = path.resolve().parent if not path.exists() else path
-    if not parent.is_dir():
-        raise argparse.ArgumentTypeError(f"the parent directory of {text!r} does not exist; create it first")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise argparse.ArgumentTypeError(f"{str(parent)!r} is not writable")
+    problem = output_dir_problem(path)
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
     return path
 
 
@@ -78,7 +96,7 @@ def _reproduce_args(parser: argparse.ArgumentParser) -> Runner:
     parser.description = ("Run the experiments behind Figs. 2a-e and 3a-b of Kahng et al. (2001), save one "
                           "PNG per figure and DIR/results.json, and print the claims table.")
     parser.add_argument("--out", type=output_dir, default=Path("runs/reproduce"), metavar="DIR",
-                        help="output directory (default: %(default)s)")
+                        help="output directory, created with its parents if missing (default: %(default)s)")
     parser.add_argument("--quick", action="store_true", help="small samples (for tests, < 20 s)")
     parser.add_argument("--workers", type=worker_count, default=None, metavar="N",
                         help="worker processes, 1 to the number of cores (default: all cores)")
@@ -119,7 +137,7 @@ def _demo_args(parser: argparse.ArgumentParser) -> Runner:
     parser.description = ("Simulate the paper's scene (f0=g0=0.5, g1=0.7, K=k0=v=dt=1, d=1), print the mean "
                           "force, the sawtooth period and avalanche counts, and save DIR/sawtooth.png.")
     parser.add_argument("--out", type=output_dir, required=True, metavar="DIR",
-                        help="output directory (created if missing; its parent must exist)")
+                        help="output directory (created with its parents if missing)")
     parser.add_argument("--H", type=positive_int, default=1000, help="depth in cells (default: %(default)s)")
     parser.add_argument("--d", type=positive_int, default=1, help="width in cells (default: %(default)s)")
     parser.add_argument("--steps", type=positive_int, default=None,
@@ -149,7 +167,7 @@ def _demo_run(args: argparse.Namespace) -> int:
                              f"resets, more than the demo's {DEMO_MAX_WORK:.0e}; use fewer steps or springs")
         every = max(1, steps // 20000)
         sim = Simulator(params, seed=args.seed)
-        args.out.mkdir(exist_ok=True)
+        args.out.mkdir(parents=True, exist_ok=True)
         run = sim.advance(steps, force_every=every)
     except (ValueError, OSError) as err:
         raise SystemExit(f"error: {err}") from None

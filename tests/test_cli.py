@@ -47,6 +47,13 @@ def test_demo_writes_summary_and_figure(tmp_path, capsys):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+def test_output_directories_are_created_with_their_parents(tmp_path):
+    """A fresh clone has no ``runs/``: ``--out runs/x`` (or deeper) is created, never refused for a missing parent."""
+    out = tmp_path / "runs" / "demo" / "deeper"
+    assert cli.main(["demo", "--out", str(out), "--H", "50", "--steps", "20000"]) == 0
+    assert (out / "sawtooth.png").is_file()
+
+
 def test_module_entry_point(tmp_path):
     run = subprocess.run([sys.executable, "-m", "jam_env", "demo", "--out", str(tmp_path), "--H", "50",
                           "--steps", "20000"], capture_output=True, text=True, timeout=120)

@@ -379,7 +379,9 @@ def test_force_samples_that_cannot_fit_are_refused_and_change_nothing():
 # --------------------------------------------------------------- item 9: CLI
 @pytest.mark.parametrize(("argv", "fragment", "code"), [
     (["demo", "--out", "{file}"], "exists and is not a directory", 2),
-    (["demo", "--out", "{tmp}/missing/deeper"], "parent directory", 2),
+    (["demo", "--out", "{file}/deeper"], "is not a directory", 2),
+    (["reproduce", "--out", "{file}/deeper/still"], "is not a directory", 2),
+    (["demo", "--out", "/proc/jam_env_test/deeper"], "is not writable", 2),
     (["demo", "--out", ""], "empty string", 2),
     (["reproduce", "--out", "{file}"], "exists and is not a directory", 2),
     (["reproduce", "--workers", str((os.cpu_count() or 1) + 10)], "the number of cores", 2),
