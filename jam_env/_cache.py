@@ -25,15 +25,34 @@ per-user directory is removed with ``python -m jam_env cache --clear``.
 
 If that directory cannot be written (read-only home, sandbox), a private
 directory under the system temp dir is used; if that fails too, kernels are
-compiled without a cache.  Either way with one warning.
+compiled without a cache.  Either way with one warning.  A source
+sub-directory that cannot be made or written (a root that is writable, a
+sub-directory that is not) leaves that module's kernels uncached, with one
+warning, instead of failing the import.
+
+Damage: numba writes each file to a temporary name and renames it, so a process
+killed mid-write leaves only a stray temporary file; but a truncated or
+overwritten ``.nbc``/``.nbi`` (a full disk, a crash before the data reached
+the disk, a copy gone wrong) used to raise ``UnpicklingError`` in every later
+process.  The guard installed here around numba's ``Cache.load_overload`` and
+``save_overload`` (for this package's kernels only) discards a damaged entry,
+with one warning, so the kernel is compiled and saved again; a failure to save
+(disk full) warns once and the process goes on with the compiled kernel.
+
+First use: the first kernel this process has to compile (a cache miss) prints
+one line to stderr saying what is happening, how long it takes and where the
+cache lives; a warm cache prints nothing and costs nothing at import.
+``python -m jam_env cache --warm`` (:func:`warm`) compiles every kernel ahead.
 """
 
 from __future__ import annotations
 
 import functools
+import glob
 import hashlib
 import os
 import stat
+import sys
 import tempfile
 import warnings
 from pathlib import Path
@@ -123,7 +142,7 @@ def install_locator(cache_dir: Path) -> None:
     """Make numba cache every function of this copy of jam_env under ``cache_dir``, keyed by :func:`fingerprint`."""
     from numba.core.caching import CacheImpl, _CacheLocator
 
-    checked: set[str] = set()  # cache paths already made and checked (one per source directory)
+    checked: dict[str, bool] = {}  # cache path (one per source directory) -> whether it can be written
 
     class JamEnvCacheLocator(_CacheLocator):
         """Cache location and freshness stamp for functions defined in this copy of jam_env."""
@@ -152,15 +171,146 @@ def install_locator(cache_dir: Path) -> None:
             except (OSError, ValueError):
                 return None  # not ours: numba's own locators decide
             self = cls(py_func, py_file)
-            if self._cache_path not in checked:  # every kernel of a module shares its source directory's path
-                self.ensure_cache_path()  # checked writable by resolve(); an error here is real
-                checked.add(self._cache_path)
-            return self
+            path = self._cache_path
+            if path not in checked:  # every kernel of a module shares its source directory's path
+                try:
+                    _writable(Path(path))
+                    checked[path] = True
+                except OSError as err:
+                    checked[path] = False
+                    _warn_once("subdir", f"jam_env: cannot write the compiled-kernel cache directory {path} "
+                               f"({err.strerror or err}); the kernels of {Path(py_file).name} and its neighbours "
+                               f"are compiled again in every process. Fix its permissions, or set {ENV_VAR} to a "
+                               f"writable directory.")
+            # ``None`` makes numba try its own locators, which would write next to the sources or under
+            # NUMBA_CACHE_DIR; a locator whose directory cannot be written keeps the kernel uncached instead.
+            return self if checked[path] else _Uncached(py_func, py_file)
+
+    class _Uncached(JamEnvCacheLocator):
+        """A source directory whose cache cannot be written: loads find nothing and saves are skipped."""
+
+        uncached = True
 
     JamEnvCacheLocator.package_dir = PACKAGE_DIR
+    JamEnvCacheLocator.uncached = False
     classes = CacheImpl._locator_classes
     classes[:] = [c for c in classes if getattr(c, "package_dir", None) != PACKAGE_DIR]
     classes.insert(0, JamEnvCacheLocator)
+    _guard_numba_cache()
+
+
+# ------------------------------------------------------------------ damage, first compile
+_warned: set[str] = set()
+_compiling_noticed = False
+
+#: The one line printed when this process starts compiling (``{dir}``: the cache directory).
+COMPILE_NOTICE = ("jam_env: compiling numba kernels (once per version of jam_env; about 15 s for an env, "
+                  "a minute for every kernel on an idle 2-core machine, up to twice that on a busy one); "
+                  "cached in {dir}. 'python -m jam_env cache --warm' compiles them all ahead.")
+
+
+def _warn_once(kind: str, message: str) -> None:
+    if kind not in _warned:
+        _warned.add(kind)
+        warnings.warn(message, CacheWarning, stacklevel=3)
+
+
+def _ours(cache) -> bool:
+    """Whether a numba ``Cache`` belongs to a kernel of this copy of jam_env."""
+    impl = getattr(cache, "_impl", None)
+    return getattr(getattr(impl, "locator", None), "package_dir", None) == PACKAGE_DIR
+
+
+def _entry_files(cache) -> list[str]:
+    """The index and every data file of one function's cache entry (all its signatures)."""
+    base = os.path.join(cache.cache_path, glob.escape(cache._impl.filename_base))
+    return [base + ".nbi", *glob.glob(base + ".*.nbc")]
+
+
+def _unlink(paths: list[str]) -> list[str]:
+    """Delete what can be deleted of ``paths``; returns the names deleted."""
+    removed = []
+    for path in paths:
+        try:
+            os.unlink(path)
+            removed.append(os.path.basename(path))
+        except OSError:
+            pass  # gone already (another process), or not deletable: a later save replaces it by rename
+    return removed
+
+
+def _discard(cache, err: BaseException) -> None:
+    """Delete a damaged entry (so that the kernel is compiled and saved again), warning once per process."""
+    removed = _unlink(_entry_files(cache))
+    _warn_once("damaged", f"jam_env: discarded a damaged compiled-kernel cache entry in {cache.cache_path} "
+               f"({', '.join(removed) or 'nothing deletable'}: {type(err).__name__}: {err}); the kernel is compiled "
+               f"again. Other damaged entries are discarded silently; 'python -m jam_env cache --clear' empties "
+               f"the cache.")
+
+
+def _notice_compile(cache) -> None:
+    global _compiling_noticed
+    if not _compiling_noticed:
+        _compiling_noticed = True
+        print(COMPILE_NOTICE.format(dir=CACHE_DIR), file=sys.stderr, flush=True)
+
+
+def _guard_numba_cache() -> None:
+    """Wrap numba's ``Cache.load_overload``/``save_overload`` for this package's kernels (once per process).
+
+    * load: any failure to read an entry (truncated or random bytes in a ``.nbc``, a truncated or
+      missing index, a pickle of another layout) discards that entry and reports a miss, so numba
+      compiles the kernel and saves it afresh; a miss prints the first-compile notice.
+    * save: a failure (disk full, permissions changed, the entry damaged meanwhile) warns once; the
+      kernel just compiled is used all the same and the next process compiles it again.
+    Other packages' cached functions are passed through untouched.
+    """
+    from numba.core.caching import Cache
+
+    if getattr(Cache.load_overload, "jam_env_package_dir", None) == PACKAGE_DIR:
+        return
+    load, save = Cache.load_overload, Cache.save_overload
+
+    def load_overload(self, sig, target_context):
+        if not _ours(self):
+            return load(self, sig, target_context)
+        if self._impl.locator.uncached:
+            return None
+        try:
+            data = load(self, sig, target_context)
+        except Exception as err:  # noqa: BLE001 - whatever a damaged file makes pickle or numba raise
+            _discard(self, err)
+            data = None
+        if data is None:
+            _notice_compile(self)
+        return data
+
+    def save_overload(self, sig, data):
+        if not _ours(self):
+            return save(self, sig, data)
+        if self._impl.locator.uncached:
+            return None
+        try:
+            current = bool(self._cache_file._load_index())
+        except Exception as err:  # noqa: BLE001 - damaged since the load (another process, the disk)
+            _discard(self, err)
+            current = False
+        try:
+            if not current:
+                # No index of this fingerprint (none yet, another version's, or one a killed process never
+                # wrote): data files under this entry's names were written for other sources.  numba would
+                # reuse their names, and an index written just before a kill would then point at one.
+                _unlink(_entry_files(self)[1:])
+            save(self, sig, data)
+        except Exception as err:  # noqa: BLE001 - a full disk, permissions changed under the process
+            _unlink(_entry_files(self))  # the index may name a data file that was not written
+            _warn_once("save", f"jam_env: could not save a compiled kernel in {self.cache_path} "
+                       f"({type(err).__name__}: {err}); it is compiled again in the next process.")
+        return None
+
+    load_overload.jam_env_package_dir = PACKAGE_DIR
+    save_overload.jam_env_package_dir = PACKAGE_DIR
+    Cache.load_overload, Cache.save_overload = load_overload, save_overload
 
 
 #: This process's kernel cache directory (``None``: kernels are not cached).
@@ -197,3 +347,67 @@ def clear(root: Path) -> int:
         except OSError:
             pass  # not empty: something else lives there
     return len(files)
+
+
+#: What :func:`warm` can compile: the single env, the vector env, the physics API.
+WARM_PARTS = ("env", "vector", "physics")
+
+
+def warm(parts: tuple[str, ...] = WARM_PARTS) -> int:
+    """Compile (or load) every kernel the public entry points use; returns how many were compiled.
+
+    ``"env"``: ``gym.make`` + ``reset``/``step``/state round trip of every task and control;
+    ``"vector"``: ``gym.make_vec`` with the serial and the parallel batch kernel (float32 and float64
+    actions, a step that resets the sub-envs; the SB3 adapter runs the same); ``"physics"``: both engines
+    of ``Simulator`` (``advance``, ``force_exact``, state round trip) and ``simulate``.  Afterwards a fresh
+    process compiles nothing on these paths (``python -m jam_env cache --warm``: all three).
+    """
+    import gymnasium as gym
+    import numpy as np
+
+    from . import CONTROLS, ENGINES, TASK_IDS, DragParams, Simulator, simulate
+
+    unknown = set(parts) - set(WARM_PARTS)
+    if unknown:
+        raise ValueError(f"parts must be among {WARM_PARTS}; got {sorted(unknown)}")
+    before = _compiled_count()
+    small = {"params": {"H": 20}}  # the same kernels as the default scene, less work
+    if "env" in parts:
+        for task in TASK_IDS:
+            for control in CONTROLS:
+                env = gym.make(task, control=control, **small)
+                env.reset(seed=0)
+                for _ in range(2):
+                    env.step(env.action_space.sample())
+                env.unwrapped.from_state(env.unwrapped.get_state())
+                env.close()
+    if "vector" in parts:
+        from .kernel_choice import threads_allowed
+
+        # In a child forked after numba's thread pool started, the vector env never runs the parallel kernel.
+        for parallel in (False, True) if threads_allowed() else (False,):
+            venv = gym.make_vec("JamDrag-v0", num_envs=2, parallel=parallel, max_episode_steps=2, **small)
+            venv.reset(seed=0)
+            for dtype in (np.float32, np.float64, np.float32):  # the third step resets both sub-envs
+                venv.step(np.zeros(venv.action_space.shape, dtype))
+            type(venv.unwrapped).from_state(venv.unwrapped.get_state())
+            venv.close()
+    if "physics" in parts:
+        for engine in ENGINES:
+            sim = Simulator(DragParams.paper(H=20), seed=0, engine=engine)
+            sim.advance(200, K=2.0, v=1.0)
+            sim.advance(200, force_every=0, record_avalanches=False)
+            sim.force_exact()
+            Simulator.from_state(sim.get_state())
+            simulate(DragParams.paper(H=20), 200, engine=engine)
+    return _compiled_count() - before
+
+
+def _compiled_count() -> int:
+    """Kernels of this package compiled (cache misses) so far in this process."""
+    from numba.core.registry import CPUDispatcher
+
+    dispatchers = {id(value): value for name, module in list(sys.modules.items())
+                   if module is not None and (name == "jam_env" or name.startswith("jam_env."))
+                   for value in vars(module).values() if isinstance(value, CPUDispatcher)}
+    return sum(sum(d.stats.cache_misses.values()) for d in dispatchers.values())

@@ -197,19 +197,32 @@ def _demo_run(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- cache
-@subcommand("cache", help="where the compiled kernels are cached; --clear deletes them")
+@subcommand("cache", help="where the compiled kernels are cached; --warm compiles them, --clear deletes them")
 def _cache_args(parser: argparse.ArgumentParser) -> Runner:
     parser.description = ("Show where numba keeps jam_env's compiled kernels (keyed by the package version and a "
-                          "hash of its sources, so they never go stale) and how much space they take; --clear "
-                          "deletes them, e.g. before 'pip uninstall jam_env'.")
-    parser.add_argument("--clear", action="store_true", help="delete the cached kernels of every version")
+                          "hash of its sources, so they never go stale) and how much space they take; --warm "
+                          "compiles every kernel ahead (for images and CI: later processes then start without "
+                          "compiling); --clear deletes them, e.g. before 'pip uninstall jam_env'.")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--warm", action="store_true",
+                       help="compile every kernel of gym.make, make_vec, Simulator and simulate now (about a minute)")
+    group.add_argument("--clear", action="store_true", help="delete the cached kernels of every version")
     return _cache_run
 
 
 def _cache_run(args: argparse.Namespace) -> int:
+    import time
+
     from . import _cache
 
     print(f"this process: {_cache.CACHE_DIR or 'no cache (no writable directory)'}")
+    if args.warm:
+        if _cache.CACHE_DIR is None:
+            raise SystemExit("error: no writable directory for the kernel cache; set JAM_ENV_CACHE_DIR")
+        t0 = time.perf_counter()
+        compiled = _cache.warm()
+        print(f"warm: {compiled} kernels compiled, the others loaded from the cache, in "
+              f"{time.perf_counter() - t0:.1f} s")
     for root in _cache.roots():
         files = _cache.cache_files(root)
         if args.clear:
