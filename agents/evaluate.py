@@ -203,8 +203,10 @@ def share_text(share: dict[str, Any]) -> str:
 
 def markdown_table(results: dict[str, Any]) -> str:
     """The results of one control mode as a Markdown table (and PPO's share of the oracle's gain)."""
-    lines = [f"control = `{results['control']}`, {results['episodes']} held-out episodes "
-             f"(seeds {results['seed']}...); per km = per 1000 cells of relative advance", "",
+    first, last = results["seed"], results["seed"] + results["episodes"] - 1
+    seeds = f"seed {first}" if first == last else f"seeds {first} to {last}"
+    lines = [f"Control `{results['control']}`: {results['episodes']} held-out episodes ({seeds}) per controller. "
+             f"\"Per km\" is per 1000 cells of relative advance.", "",
              "| controller | return (95% CI) | relative advance | work per distance (95% CI) | spanning per km |"
              " slip per spanning | large per km | stop travel | time-avg force | setting |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -215,47 +217,75 @@ def markdown_table(results: dict[str, Any]) -> str:
                      f"{_fmt(r['stop_travel'], '.0f')} | {_fmt(r['mean_force'], '.3f')} | {_setting(r)} |")
     share = results.get("ppo_share_of_oracle_gain")
     if share is not None and share["point"] is None:
-        lines += ["", "PPO's share of the oracle's gain: undefined (the oracle does not beat the best constant)"]
+        lines += ["", "PPO's share of the oracle's gain over the best constant is undefined: the oracle does not "
+                      "beat the best constant."]
     elif share is not None:
-        lines += ["", f"PPO's share of the oracle's gain over the best constant: {share_text(share)} (bootstrap 95%)"]
+        lines += ["", f"PPO's share of the oracle's gain over the best constant is {share_text(share)} "
+                      f"(bootstrap 95% interval)."]
     return "\n".join(lines) + "\n"
 
 
 def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200) -> None:
     """One panel per controller: the normalised force over the first ``window`` decisions of one
-    held-out episode, with spanning avalanches marked, and the control setting underneath."""
+    held-out episode, with spanning avalanches marked, and the control setting underneath.
+
+    All force panels share one y-range and all setting panels another (the task's whole ``K`` or ``v``
+    range; ``K`` on a log scale with ticks at 1, 2, 5, 10, ...), so the controllers can be compared at a
+    glance; the legend sits above the panels, where it covers no trace.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import FuncFormatter, NullFormatter
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
 
     control = results["control"]
     key = "v" if control == "velocity" else "K"
+    config = task_config(results["env_kwargs"])
+    low, high = config.v_range if key == "v" else config.K_range
     names = [n for n in results["traces"] if n != "random"]
-    fig, axes = plt.subplots(2 * len(names), 1, figsize=(10, 2.6 * len(names)), sharex=True,
+    fig, axes = plt.subplots(2 * len(names), 1, figsize=(10, 2.6 * len(names) + 0.6), sharex=True,
                              gridspec_kw={"height_ratios": [2, 1] * len(names)})
+    force_axes, setting_axes = axes[0::2], axes[1::2]
+    for ax in force_axes[1:]:
+        ax.sharey(force_axes[0])
+    for ax in setting_axes[1:]:
+        ax.sharey(setting_axes[0])
     for i, name in enumerate(names):
         tr = {k: np.asarray(v)[:window] for k, v in results["traces"][name].items()}
         x = np.arange(1, tr["force"].size + 1)
-        ax_f, ax_c = axes[2 * i], axes[2 * i + 1]
+        ax_f, ax_c = force_axes[i], setting_axes[i]
         ax_f.plot(x, tr["force"], lw=1.2, color="C0")
         span = np.flatnonzero(tr["spanning"] > 0)
-        ax_f.plot(x[span], tr["force"][span], "v", color="C3", ms=5, label="spanning avalanche")
+        ax_f.plot(x[span], tr["force"][span], "v", color="C3", ms=5)
         ax_f.set_ylabel("(F-F0)/F_scale")
         ax_f.set_title(f"{name}", loc="left", fontsize=11)
-        if i == 0:
-            ax_f.legend(loc="upper right", fontsize=8)
         ax_c.step(x, tr[key], where="post", lw=1.2, color="C2")
         ax_c.set_ylabel(key)
-        if key == "K":
-            ax_c.set_yscale("log")
-            ax_c.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
-            ax_c.yaxis.set_minor_formatter(NullFormatter())
+    if key == "K":
+        setting_axes[0].set_yscale("log")
+        setting_axes[0].set_ylim(low / 1.25, high * 1.25)
+        # Labelled decades (1, 10, 100 for the default range), and 1-2-5 steps when the range spans
+        # less than two decades: fixed ticks, as matplotlib's LogLocator labels nothing on a panel this short.
+        steps = (1.0,) if high / low >= 100 else (1.0, 2.0, 5.0)
+        ticks = [m * 10.0**e for e in range(int(np.floor(np.log10(low))), int(np.ceil(np.log10(high))) + 1)
+                 for m in steps if low <= m * 10.0**e <= high]
+        setting_axes[0].yaxis.set_major_locator(FixedLocator(ticks))
+        setting_axes[0].yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+        setting_axes[0].yaxis.set_minor_formatter(NullFormatter())
+    else:
+        pad = 0.05 * (high - low)
+        setting_axes[0].set_ylim(low - pad, high + pad)
     axes[-1].set_xlabel("decision (2 time units each)")
+    handles = [Line2D([], [], color="C0", lw=1.2, label="force"),
+               Line2D([], [], color="C3", marker="v", ls="", ms=5, label="spanning avalanche"),
+               Line2D([], [], color="C2", lw=1.2, label=f"{key} setting")]
     fig.suptitle(f"control={control}: first {window} decisions of held-out episode seed {results['seed']}",
                  fontsize=12)
-    fig.tight_layout()
+    fig.legend(handles=handles, loc="upper right", ncol=3, fontsize=8, frameon=False,
+               bbox_to_anchor=(0.99, 0.985 - 0.25 / fig.get_figheight()))
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.45 / fig.get_figheight()))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -190,6 +190,62 @@ def test_train_ppo_refuses_non_positive_budgets(flag, tmp_path, capsys):
     assert not out.exists()
 
 
+def test_out_dirs_may_be_new_paths_but_not_under_a_file(tmp_path, capsys):
+    """``--out`` of the agents' tools: missing parents are fine (the tool creates them); a file on the path,
+    or a directory that cannot be written, is refused in one line before any work, and nothing is written."""
+    import argparse
+
+    from agents.cli import check_out_dir
+    from agents.main import main as main_job
+
+    parser = argparse.ArgumentParser(prog="t")
+    assert check_out_dir(parser, str(tmp_path / "runs" / "main")) == tmp_path / "runs" / "main"
+    blocker = tmp_path / "file"
+    blocker.write_text("keep")
+    for value, needle in ((str(blocker), "exists and is not a directory"),
+                          (str(blocker / "runs" / "main"), "is not a directory"),
+                          ("/proc/jam_env_test/main", "is not writable")):
+        with pytest.raises(SystemExit) as exc:
+            main_job(["--out", value, "--smoke"])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and needle in err, err
+        assert len([line for line in err.splitlines() if "error" in line]) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"] and blocker.read_text() == "keep"
+
+
+def test_results_read_as_sentences_without_repeats():
+    """The verdicts are whole sentences; PPO's share of the oracle's gain is stated once (under the table)."""
+    from agents.evaluate import markdown_table
+    from agents.main import verdict
+
+    def stats(mean, half):
+        return {"mean": mean, "ci95": [mean - half, mean + half], "values": [mean]}
+
+    def controller(ret, work):
+        metrics = {name: stats(1.0, 0.1) for name in ("relative_advance", "spanning_per_distance",
+                                                        "slip_per_spanning", "large_per_distance", "stop_travel",
+                                                        "mean_force")}
+        return {**metrics, "returns": stats(*ret), "work_per_distance": stats(*work), "setting": {}}
+
+    results = {"control": "stiffness", "episodes": 4, "seed": 10,
+               "controllers": {"PPO": controller((680.0, 2.0), (0.4036, 0.001)),
+                               "best constant": controller((592.0, 2.0), (0.4021, 0.002)),
+                               "threshold rule": controller((679.0, 2.0), (0.4100, 0.001)),
+                               "oracle": controller((681.0, 2.0), (0.4038, 0.001))},
+               "ppo_share_of_oracle_gain": {"point": 0.99, "ci95": [0.97, 1.0]}}
+    lines = verdict(results)
+    assert lines[0] == ("PPO's return, 680.0, is higher than the best constant's, 592.0 (the 95% intervals do not "
+                        "overlap); its drag work per distance, 0.4036, is not distinguishable from the best "
+                        "constant's, 0.4021 (the 95% intervals overlap).")
+    assert "is lower than the threshold rule's, 0.4100" in lines[1] and lines[2].startswith("The oracle's return")
+    assert all(line.endswith(".") and "(overlapping with)" not in line for line in lines) and len(lines) == 4
+    text = markdown_table(results) + "\n".join(lines)
+    assert text.count("share of the oracle's gain") == 1 and "0.99 [0.97, 1.00]" in text
+    assert "4 held-out episodes (seeds 10 to 13)" in text
+    body = [line for line in text.splitlines() if line.strip()]
+    assert len(body) == len(set(body))
+
+
 def test_main_and_study_refuse_bad_input_in_one_line(tmp_path, capsys):
     from agents.main import main as main_job
     from agents.study import main as study
