@@ -29,6 +29,7 @@ import numpy as np
 import yaml
 
 import jam_env
+from jam_env._cache import warm
 
 ENV_ID = "JamDrag-v0"
 HYPERPARAMS = Path(__file__).with_name("hyperparams") / "ppo.yml"
@@ -275,6 +276,19 @@ def build_model(args: Args, recipe: Recipe, env_kwargs: dict[str, Any], state: d
     return model, venv, timed
 
 
+def quiet_logger(model, verbose: int = 0) -> None:
+    """Give an SB3 model a logger that writes no files (stdout only with ``verbose``).
+
+    Without a logger of its own and without ``tensorboard_log``, SB3's ``learn`` configures one on a new
+    ``<tempdir>/SB3-<date-time>`` directory that it never uses nor removes: one empty directory per training.
+    """
+    import sys
+
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose else []))
+
+
 def resumed_state(args: Args, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """The checkpoint's state with one more segment, or a fresh state if there is nothing to resume."""
     ckpt = Path(args.out) / CHECKPOINT_DIR
@@ -317,10 +331,15 @@ def train(**settings: Any) -> dict[str, Any]:
 
     state = resumed_state(args, env_kwargs)
     model, venv, timed = build_model(args, recipe, env_kwargs, state)
+    if not args.tensorboard:  # with it, SB3 logs into DIR/tb
+        quiet_logger(model, args.verbose)
     state["config"] = json.loads(json.dumps({
         "env_id": ENV_ID, "env_kwargs": env_kwargs, "seed": args.seed, "n_envs": recipe.n_envs,
         "normalize": recipe.normalize, "policy": recipe.policy, "hyperparams": recipe.ppo, "timesteps": total}))
     state["num_timesteps"] = start = int(model.num_timesteps)
+    # Compile (or load) the vector env's kernels now, so that the progress bar starts after the compilation
+    # (the first-compile notice says what is happening) instead of standing at 0 for tens of seconds.
+    warm(("vector",))
     bar = None
     if args.progress and total > start:
         from tqdm.auto import tqdm

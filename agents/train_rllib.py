@@ -135,7 +135,7 @@ def sb3_throughput(env_steps: int, seed: int = 0) -> dict[str, float]:
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from .train_ppo import make_vec_env
+    from .train_ppo import make_vec_env, quiet_logger
     from .train_sb3 import load_hyperparams
 
     torch.set_num_threads(1)
@@ -146,6 +146,7 @@ def sb3_throughput(env_steps: int, seed: int = 0) -> dict[str, float]:
     normalize, policy = hp.pop("normalize", None), hp.pop("policy", "MlpPolicy")
     venv, _ = make_vec_env(n_envs, seed, {"control": "stiffness", "parallel": False}, normalize, hp["gamma"])
     model = PPO(policy, venv, seed=seed, device="cpu", **hp)
+    quiet_logger(model)
     env_steps = max(env_steps, 3 * n_envs * model.n_steps)  # at least two timed rollouts
     rollout = {"seconds": 0.0, "start": 0.0, "steps": 0, "n": 0}
 

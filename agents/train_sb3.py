@@ -189,7 +189,7 @@ def train_sb3(algo: str, *, task: str, out: str | Path, timesteps: int, seed: in
                 "steps_per_second": summary["num_timesteps"] / max(wall, 1e-9), "curve": curve}
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from .train_ppo import make_vec_env
+    from .train_ppo import make_vec_env, quiet_logger
 
     cls = algo_class(algo)
     n_envs = int(hp.pop("n_envs", 4))
@@ -210,6 +210,7 @@ def train_sb3(algo: str, *, task: str, out: str | Path, timesteps: int, seed: in
         dim = venv.action_space.shape[0]
         hp["action_noise"] = NormalActionNoise(np.zeros(dim), noise_std * np.ones(dim))
     model = cls(policy, venv, seed=seed, device="cpu", verbose=0, **hp)
+    quiet_logger(model)
     curve: list[list[float]] = []
     t0 = time.perf_counter()
     model.learn(int(timesteps), callback=_curve_callback(curve))

@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from _busy import busy_process, load  # noqa: E402
 
-from agents.train_ppo import HYPERPARAMS, Recipe, make_vec_env  # noqa: E402
+from agents.train_ppo import HYPERPARAMS, Recipe, make_vec_env, quiet_logger  # noqa: E402
 
 SAC_ENVS = 4
 
@@ -49,6 +49,7 @@ def make(algo: str, threads: int, seed: int = 0):
     else:
         venv, timed = make_vec_env(SAC_ENVS, seed, {}, None, 0.99)
         model = SAC("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, learning_starts=200)
+    quiet_logger(model)
     return model, timed, timed.venv
 
 

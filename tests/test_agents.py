@@ -246,6 +246,18 @@ def test_results_read_as_sentences_without_repeats():
     assert len(body) == len(set(body))
 
 
+def test_training_writes_nothing_to_the_temp_dir(tmp_path, monkeypatch):
+    """SB3 would log into a new, never-removed ``<tempdir>/SB3-<date-time>`` per training; not here."""
+    import tempfile
+
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    train(out=tmp_path / "run", timesteps=ROLLOUT, control="stiffness", progress=False)
+    assert (tmp_path / "run" / "model.zip").is_file()
+    assert list(temp.iterdir()) == []
+
+
 def test_main_and_study_refuse_bad_input_in_one_line(tmp_path, capsys):
     from agents.main import main as main_job
     from agents.study import main as study
