@@ -1,15 +1,22 @@
 """Ray: a real local cluster on loopback, the benchmark grid on it and in-process, a killed worker, the
 reproduce sweep with ``--executor ray``, and bad input.
 
-One head (``ray start --head --node-ip-address 127.0.0.1``, 2 CPUs, no dashboard) serves the whole
-module and is stopped at the end by ending its process group.  Grids are tiny (one PPO rollout,
+One head (``ray start --head --node-ip-address 127.0.0.1``, 2 CPUs, no dashboard, free ports) serves the
+whole module and is stopped at the end by ending its process group.  Grids are tiny (one PPO rollout,
 one held-out episode): they check the machinery, not the learning.
+
+Every Ray process of this module (the head, the drivers, the in-process ``ray.init`` of the local grid)
+runs in a sandbox made by :func:`ray_sandbox`: its own ``HOME`` and Ray temp dir, and token
+authentication (on by default since Ray 2.61) with a token the sandbox makes.  Nothing depends on,
+or is written to, the user's ``~/.ray`` (where a bare ``ray.init()`` would create ``auth_token``) or
+``/tmp/ray``.  A cluster that does not start fails the tests that need it.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -39,8 +46,58 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _free_ports(n: int) -> list[int]:
+    """``n`` distinct ports free on 127.0.0.1 (all held open while choosing, so none repeats)."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+#: Token variables the sandbox replaces: a user's own token or mode must not reach the test cluster.
+AUTH_VARS = ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_ADDRESS")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ray_sandbox():
+    """``HOME``, Ray temp dir and auth token of this module's Ray processes, in this process's environment.
+
+    Ray 2.61 turns token authentication on by default; ``ray start`` then refuses to run without a token,
+    and a bare ``ray.init()`` writes one into ``~/.ray/auth_token``.  Here the sandbox writes its own
+    token (as ``ray get-auth-token --generate`` would) under its own ``HOME`` and points every process at
+    it; the in-process and subprocess drivers inherit the environment.  Removed afterwards, environment
+    restored.
+    """
+    base = Path(tempfile.mkdtemp(prefix="rayt"))  # short: Ray's socket paths live under it
+    home = base / "home"
+    token = home / ".ray" / "auth_token"
+    token.parent.mkdir(parents=True)
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    (base / "tmp").mkdir()
+    saved = {k: os.environ.get(k) for k in ("HOME", "RAY_TMPDIR", *AUTH_VARS)}
+    for key in AUTH_VARS:
+        os.environ.pop(key, None)
+    os.environ.update(HOME=str(home), RAY_TMPDIR=str(base / "tmp"), RAY_AUTH_MODE="token",
+                      RAY_AUTH_TOKEN_PATH=str(token))
+    try:
+        yield base
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        shutil.rmtree(base, ignore_errors=True)
+
+
 def _env() -> dict[str, str]:
-    """This checkout first on the path of every process (the drivers and the cluster's workers)."""
+    """This checkout first on the path of every process (the drivers and the cluster's workers), in the sandbox."""
+    assert os.environ.get("RAY_AUTH_TOKEN_PATH"), "outside the Ray sandbox"
     return {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(":"),
             "RAY_USAGE_STATS_ENABLED": "0"}
 
@@ -51,13 +108,19 @@ def _ray_cli() -> str:
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    """A head node on 127.0.0.1 with 2 CPUs; yields its ``HOST:PORT``; its processes are ended afterwards."""
-    port = _free_port()
-    temp = tempfile.mkdtemp(prefix="rayt")
+def cluster(ray_sandbox):
+    """A head node on 127.0.0.1 with 2 CPUs; yields its ``HOST:PORT``; its processes are ended afterwards.
+
+    Its fixed ports (GCS, Ray client server, dashboard agent) are free ones of this moment, so another
+    Ray on the machine does not get in the way; the others Ray picks itself.  If it does not come up,
+    the tests that use it fail (with the end of its log), they are not skipped.
+    """
+    port, client_port, agent_port = _free_ports(3)
+    temp = tempfile.mkdtemp(prefix="head", dir=ray_sandbox)
     cmd = [_ray_cli(), "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port), "--num-cpus", "2",
            "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir", temp,
-           "--min-worker-port", "20000", "--max-worker-port", "20999", "--block"]
+           "--ray-client-server-port", str(client_port), "--dashboard-agent-listen-port", str(agent_port),
+           "--block"]
     log = open(Path(temp) / "ray-start.log", "w")
     proc = subprocess.Popen(cmd, env=_env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     address = f"127.0.0.1:{port}"
@@ -70,7 +133,7 @@ def cluster():
             except OSError:
                 if proc.poll() is not None or time.monotonic() > deadline:
                     text = (Path(temp) / "ray-start.log").read_text()[-2000:]
-                    raise RuntimeError("ray start failed: " + text) from None
+                    pytest.fail("ray start failed: " + text, pytrace=False)
                 time.sleep(0.5)
         yield address
     finally:
