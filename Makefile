@@ -6,18 +6,29 @@ STAMP := $(VENV)/.installed
 
 .PHONY: install run test check-dist lint bench reproduce clean clean-cache
 
+# Extra arguments of the main job, e.g. `make run RUN_ARGS=--smoke` (every part of the job on a budget of
+# seconds, as CI runs it) or `make run RUN_ARGS="--control velocity --timesteps 50000"`.
+RUN_ARGS ?=
+
+# One line per phase: pip itself stays quiet, and the whole install downloads about 2.2 GB.
 $(STAMP): pyproject.toml
+	@echo "== install 1/4: creating the virtual environment $(VENV) with $(PYTHON)"
 	$(PYTHON) -m venv $(VENV)
+	@echo "== install 2/4: upgrading pip"
 	$(PY) -m pip install --quiet --upgrade pip
-	# CPU build of torch first, so that nothing else pulls a CUDA build.
+	@echo "== install 3/4: PyTorch 2.13.0, CPU build (first, so that nothing else pulls a CUDA build)"
 	$(PY) -m pip install --quiet torch==2.13.0
+	@echo "== install 4/4: jam_env (editable) with every extra: stable-baselines3, Ray and RLlib's dependencies," \
+	      "TorchRL, Dask, SciPy, matplotlib, pytest; the largest step, several minutes (about 2.2 GB in all)"
 	$(PY) -m pip install --quiet -e '.[train,paper,render,dev,ray]'
 	touch $(STAMP)
+	@echo "== installed into $(VENV); the first use compiles the numba kernels once (about 25 s, or ahead with" \
+	      "'$(PY) -m jam_env cache --warm')"
 
 install: $(STAMP)
 
 run: $(STAMP)
-	$(PY) -m agents.main --out runs/main
+	$(PY) -m agents.main --out runs/main $(RUN_ARGS)
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 --dist loadgroup -q
