@@ -110,9 +110,18 @@ def test_package_dir_is_the_imported_copy():
 
 
 def _unprivileged() -> list[str]:
+    """The command prefix that runs a probe as user 65534, or a skip where that cannot work."""
     if not hasattr(os, "geteuid") or os.geteuid() != 0 or not shutil.which("setpriv"):
         pytest.skip("needs root and setpriv to run a probe as an unprivileged user")
-    return ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+    user = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+    # The interpreter may start for that user while its packages stay unreadable (a checkout or venv under
+    # a private directory, e.g. one made by mktemp -d): then the probe could not import numpy at all.
+    check = subprocess.run([*user, sys.executable, "-c", "import numpy, numba, gymnasium"], capture_output=True,
+                           text=True, cwd="/", env={"PATH": os.environ.get("PATH", "")})
+    if check.returncode:
+        pytest.skip(f"the unprivileged user cannot import this interpreter's packages: "
+                    f"{check.stderr.strip().splitlines()[-1:]}")
+    return user
 
 
 @pytest.mark.parametrize("tmp_writable", [False, True], ids=["no-writable-dir", "temp-fallback"])
@@ -134,8 +143,6 @@ def test_import_without_writable_cache_location(tmp_writable):
         if not tmp_writable:
             # Someone else holds the private temp directory's name: the last fallback is refused too.
             (tmp / "jam_env-cache-65534").mkdir(mode=0o755)
-        if subprocess.run([*user, sys.executable, "-c", "pass"], capture_output=True).returncode:
-            pytest.skip("the unprivileged user cannot run this interpreter")
         out = probe(tree, {"HOME": str(home), "TMPDIR": str(tmp)}, user)
         assert out["theta"] == out["twin"]
         assert len(out["warnings"]) == 1, out["warnings"]

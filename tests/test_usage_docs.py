@@ -6,6 +6,7 @@ the part jam_env provides is checked here directly.
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -25,8 +26,9 @@ def blocks() -> list[tuple[str | None, str, str]]:
 TESTED = [code for marker, lang, code in blocks() if marker == "test"]
 
 
-def run_python(code: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+def run_python(code: str, timeout: float = 300, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+                          env=None if env is None else {**os.environ, **env})
 
 
 def test_every_snippet_is_marked():
@@ -37,8 +39,9 @@ def test_every_snippet_is_marked():
 
 
 @pytest.mark.parametrize("code", TESTED, ids=[f"block{i}" for i in range(len(TESTED))])
-def test_tested_snippet_runs(code):
-    run = run_python(code)
+def test_tested_snippet_runs(code, tmp_path):
+    # The snippets use SB3 as a user would, whose learn() would leave a <tempdir>/SB3-<date-time> directory.
+    run = run_python(code, env={"SB3_LOGDIR": str(tmp_path / "sb3")})
     assert run.returncode == 0, run.stderr
 
 
