@@ -22,7 +22,7 @@ $(STAMP): pyproject.toml
 	      "TorchRL, Dask, SciPy, matplotlib, pytest; the largest step, several minutes (about 2.2 GB in all)"
 	$(PY) -m pip install --quiet -e '.[train,paper,render,dev,ray]'
 	touch $(STAMP)
-	@echo "== installed into $(VENV); the first use compiles the numba kernels once (about 25 s, or ahead with" \
+	@echo "== installed into $(VENV); the first use compiles the numba kernels once (15-40 s; all of them ahead:" \
 	      "'$(PY) -m jam_env cache --warm')"
 
 install: $(STAMP)

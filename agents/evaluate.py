@@ -275,7 +275,7 @@ def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200)
         setting_axes[0].yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
         setting_axes[0].yaxis.set_minor_formatter(NullFormatter())
     else:
-        pad = 0.05 * (high - low)
+        pad = 0.1 * (high - low)  # a setting at either end of the range stays clear of the frame
         setting_axes[0].set_ylim(low - pad, high + pad)
     axes[-1].set_xlabel("decision (2 time units each)")
     handles = [Line2D([], [], color="C0", lw=1.2, label="force"),
