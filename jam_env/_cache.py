@@ -319,11 +319,19 @@ if CACHE_DIR is not None:
     install_locator(CACHE_DIR)
 
 
+def _is_numba_file(path: Path) -> bool:
+    """An index or data file, or a temporary one a process killed mid-write left (``*.nbc.tmp.<hex>``)."""
+    if path.suffix in (".nbi", ".nbc"):
+        return True
+    stem, _, tag = path.name.rpartition(".tmp.")
+    return stem.endswith((".nbi", ".nbc")) and bool(tag) and all(c in "0123456789abcdef" for c in tag)
+
+
 def cache_files(root: Path) -> list[Path]:
-    """numba's index and data files under ``root`` (``<root>/<version>/<source dir>/*.nb[ic]``)."""
+    """numba's cache files under ``root`` (``<root>/<version>/<source dir>/*.nb[ic]``, and temporary ones)."""
     if not root.is_dir():
         return []
-    return sorted(p for p in root.glob("*/*/*") if p.suffix in (".nbi", ".nbc") and p.is_file())
+    return sorted(p for p in root.glob("*/*/*") if _is_numba_file(p) and p.is_file())
 
 
 def roots() -> list[Path]:
@@ -335,8 +343,9 @@ def roots() -> list[Path]:
 def clear(root: Path) -> int:
     """Delete the cache files under ``root`` (and the directories left empty); returns how many files.
 
-    Only numba's ``.nbi``/``.nbc`` files in the ``<version>/<source dir>`` layout are touched, so a
-    mistaken ``JAM_ENV_CACHE_DIR`` cannot lose anything else.
+    Only numba's ``.nbi``/``.nbc`` files (and their leftover temporary files) in the
+    ``<version>/<source dir>`` layout are touched, so a mistaken ``JAM_ENV_CACHE_DIR`` cannot lose
+    anything else.
     """
     files = cache_files(root)
     for path in files:

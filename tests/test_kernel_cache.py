@@ -281,7 +281,9 @@ def test_a_cache_write_cut_short_poisons_nothing(filled, tmp_path, how):
         cut = subprocess.run([sys.executable, "-c", KILLED_BEFORE_DATA + PROBE], capture_output=True, text=True,
                              timeout=300, cwd=tree, env=probe_env(tree, env))
         assert cut.returncode == 9 and not cut.stdout, cut.stderr[-2000:]
-        assert any(p.suffix == ".nbi" for p in _cache.cache_files(cache))  # written before the cut
+        files = _cache.cache_files(cache)
+        assert any(p.suffix == ".nbi" for p in files)  # written before the cut
+        assert any(".nbc.tmp." in p.name for p in files)  # the data file that never reached its place
     else:
         cut = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, timeout=300, cwd=tree,
                              env=probe_env(tree, env), preexec_fn=_full_disk_at(8192))
@@ -294,6 +296,7 @@ def test_a_cache_write_cut_short_poisons_nothing(filled, tmp_path, how):
     assert not after["warnings"] and after["cache_hits"] == 0, err
     last = probe(tree, env)
     assert last["theta"] == after["theta"] and last["cache_hits"] > 0
+    assert _cache.clear(cache) > 0 and not [p for p in cache.rglob("*") if p.is_file()]  # leftovers too
 
 
 @pytest.mark.parametrize("blocked", ["a-file", "not-writable"])
