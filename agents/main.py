@@ -11,6 +11,7 @@ Markdown table and writes into ``--out``:
 * ``ppo_<control>/``: the model, normaliser, checkpoints and ``learning_curve.png``.
 
     python -m agents.main --out runs/main
+    python -m agents.main --smoke          # every part of the job on a budget of seconds (CI)
 """
 
 from __future__ import annotations

@@ -205,7 +205,7 @@ def _cache_args(parser: argparse.ArgumentParser) -> Runner:
                           "compiling); --clear deletes them, e.g. before 'pip uninstall jam_env'.")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--warm", action="store_true",
-                       help="compile every kernel of gym.make, make_vec, Simulator and simulate now (about a minute)")
+                       help="compile every kernel of gym.make, make_vec, Simulator, simulate now (25-40 s, 2 cores)")
     group.add_argument("--clear", action="store_true", help="delete the cached kernels of every version")
     return _cache_run
 
