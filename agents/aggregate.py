@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from scipy import stats as sps
@@ -91,3 +92,45 @@ def gain_share(learned: Sequence[float], constant: Sequence[float], oracle: Sequ
         return float(point), float("nan"), float("nan")
     alpha = (1.0 - level) / 2.0
     return float(point), float(np.quantile(values, alpha)), float(np.quantile(values, 1.0 - alpha))
+
+
+def stratified_mean_ci(values: Sequence[float], strata: Sequence[Any], *, reps: int = 2000, level: float = 0.95,
+                       seed: int = 0) -> tuple[float, float, float]:
+    """Mean of per-episode ``values`` with a stratified-bootstrap interval: episodes are resampled within
+    their stratum (the held-out medium), so the interval reflects the episodes' noise, not the choice of
+    media (which is the same for every controller).  NaNs dropped; NaNs if nothing is left."""
+    v = np.asarray(values, dtype=np.float64)
+    s = np.asarray(strata)
+    keep = np.isfinite(v)
+    if not keep.any():
+        return float("nan"), float("nan"), float("nan")
+    groups: dict[Any, list[float]] = {}
+    for value, stratum in zip(v[keep], s[keep]):
+        groups.setdefault(stratum.item() if hasattr(stratum, "item") else stratum, []).append(value)
+    return stratified_bootstrap_ci(groups, np.mean, reps=reps, level=level, seed=seed)
+
+
+def paired_share(learned: Sequence[float], constant: Sequence[float], bound: Sequence[float], strata: Sequence[Any],
+                 *, reps: int = 2000, level: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """``mean(learned - constant)/mean(bound - constant)`` over paired episodes (the same medium and seed for
+    all three), with a stratified paired bootstrap: whole episodes are resampled within each stratum.
+    NaNs when the bound does not beat the constant."""
+    a, c, b = (np.asarray(x, dtype=np.float64).ravel() for x in (learned, constant, bound))
+    s = np.asarray(strata)
+    if not (a.size == c.size == b.size == s.size) or a.size == 0:
+        raise ValueError("learned, constant, bound and strata must be paired and non-empty")
+    if not (b - c).mean() > 0:
+        return float("nan"), float("nan"), float("nan")
+    point = float((a - c).mean() / (b - c).mean())
+    index = [np.flatnonzero(s == u) for u in np.unique(s)]
+    rng = np.random.default_rng(seed)
+    values = []
+    for _ in range(reps):
+        pick = np.concatenate([g[rng.integers(0, g.size, g.size)] for g in index])
+        d = (b[pick] - c[pick]).mean()
+        if d > 0:
+            values.append((a[pick] - c[pick]).mean() / d)
+    if not values:
+        return point, float("nan"), float("nan")
+    alpha = (1.0 - level) / 2.0
+    return point, float(np.quantile(values, alpha)), float(np.quantile(values, 1.0 - alpha))

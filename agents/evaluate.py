@@ -31,7 +31,7 @@ import numpy as np
 
 import jam_env
 
-from .aggregate import gain_share, mean_ci
+from .aggregate import paired_share, stratified_mean_ci
 from .baselines import (
     EVAL_SEED,
     TRAIN_SEED,
@@ -45,12 +45,30 @@ from .baselines import (
 )
 from .cli import parse_env_overrides
 from .envs import task_config
+from .media import (
+    EVAL_OFFSET,
+    TRAIN_OFFSET,
+    ClairvoyantController,
+    ConstantTable,
+    K_grid,
+    ProbeController,
+    WorkspaceController,
+    action_for_K,
+    constant_table,
+    media_grid,
+    tune_probe,
+)
 from .models import PolicyController
 from .oracle import PlannerController
 
 #: Per-controller summaries: metric name in ``EpisodeStats`` -> key in the results.
 SUMMARY_METRICS = ("returns", "relative_advance", "medium_advance", "work_per_distance", "spanning_per_distance",
-                   "large_per_distance", "slip_per_spanning", "stop_travel", "mean_force", "slip_max")
+                   "large_per_distance", "slip_per_spanning", "stop_travel", "mean_force", "slip_max",
+                   "medium_k0", "medium_k_t", "settled_K", "cylinder_range", "decisions", "terminated")
+#: Held-out media of a task with a medium prior: one per equal bin of log k0 (``agents.media``).
+EVAL_MEDIA = 16
+#: The constant table's media and K grid (training seeds): media, K values per decade.
+TABLE_MEDIA, TABLE_PER_DECADE = 7, 8
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -58,75 +76,155 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
-def summarise(stats: EpisodeStats) -> dict[str, Any]:
-    """Mean, 95% t interval and per-episode values of every metric, and the summed reward terms."""
+def summarise(stats: EpisodeStats, strata: Sequence[Any]) -> dict[str, Any]:
+    """Mean, 95% interval (stratified bootstrap: episodes resampled within their held-out medium) and the
+    per-episode values of every metric; the summed reward terms; the first decisions' K."""
     out: dict[str, Any] = {"episodes": int(len(stats.returns))}
     for name in SUMMARY_METRICS:
         values = np.asarray(getattr(stats, name), dtype=np.float64)
-        m, lo, hi = mean_ci(values)
+        m, lo, hi = stratified_mean_ci(values, strata)
         out[name] = {"mean": _finite_or_none(m), "ci95": [_finite_or_none(lo), _finite_or_none(hi)],
                      "values": [_finite_or_none(x) for x in values.tolist()]}
     out["terms_mean"] = {k: float(v.mean()) for k, v in stats.terms.items()}
+    out["early_K"] = [[_finite_or_none(x) for x in row] for row in stats.early_K.tolist()]
     return out
+
+
+def has_prior(env_kwargs: dict[str, Any]) -> bool:
+    """Whether the task draws its medium per episode (``medium_prior``)."""
+    return task_config(env_kwargs).medium_prior is not None
+
+
+def evaluation_media(env_kwargs: dict[str, Any], n_episodes: int) -> tuple[list[float] | None, list[int]]:
+    """``(media, strata)`` of the held-out episodes: with a prior, episode ``i`` plays held-out medium
+    ``i % EVAL_MEDIA`` (``media_grid`` at ``EVAL_OFFSET``), its stratum; without one, the scene (one stratum)."""
+    if not has_prior(env_kwargs):
+        return None, [0] * n_episodes
+    grid = media_grid(env_kwargs, min(EVAL_MEDIA, n_episodes), EVAL_OFFSET)
+    return [grid[i % len(grid)] for i in range(n_episodes)], [i % len(grid) for i in range(n_episodes)]
+
+
+def tune_baselines(env_kwargs: dict[str, Any], *, tune_episodes: int, verbose: bool = False,
+                   table_media: int = TABLE_MEDIA, per_decade: int = TABLE_PER_DECADE) -> dict[str, Any]:
+    """The baselines' settings, all found on training seeds (and training media).
+
+    Every task: the best constant (a grid sweep) and the threshold rule.  A task with a medium prior
+    also gets the constant table (every K of a grid in every training medium), whose best single constant
+    is the best constant, whose ``K*(k_t)`` the clairvoyant constant holds, and the probe rule tuned on it.
+    """
+    if not has_prior(env_kwargs):
+        return {"constant": sweep_constant(n_episodes=tune_episodes, seed=TRAIN_SEED, verbose=verbose, **env_kwargs),
+                "rule": tune_threshold_rule(n_episodes=tune_episodes, seed=TRAIN_SEED, verbose=verbose,
+                                            **env_kwargs)}
+    media = media_grid(env_kwargs, table_media, TRAIN_OFFSET)
+    if verbose:
+        print(f"  constant table: {len(media)} training media x {len(K_grid(env_kwargs, per_decade))} K x "
+              f"{tune_episodes} episodes", flush=True)
+    table = constant_table(env_kwargs, media, K_grid(env_kwargs, per_decade), n_episodes=tune_episodes,
+                           seed=TRAIN_SEED)
+    K_best, best_return = table.best_single()
+    train_media = [media[i % len(media)] for i in range(max(len(media), tune_episodes * len(media)))]
+    probe = tune_probe(table, env_kwargs, media=train_media, seed=TRAIN_SEED)
+    return {"constant": {"action": [action_for_K(env_kwargs, K_best)], "K": K_best, "return": best_return},
+            "rule": tune_threshold_rule(n_episodes=tune_episodes * len(media), seed=TRAIN_SEED, verbose=verbose,
+                                        **env_kwargs),
+            "table": table.to_dict(), "probe": probe}
 
 
 def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str, Any] | None = None,
              n_episodes: int = 32, seed: int = EVAL_SEED, baselines: dict[str, Any] | None = None,
-             tune_episodes: int = 8, num_envs: int = 16, oracle: dict[str, Any] | None = None,
-             verbose: bool = True) -> dict[str, Any]:
-    """Evaluate every controller on the same held-out seeds; returns numbers and traces.
+             tune_episodes: int = 8, num_envs: int = 32, oracle: dict[str, Any] | None = None,
+             oracle_episodes: int | None = None, workspace_use: bool = False, verbose: bool = True) -> dict[str, Any]:
+    """Evaluate every controller on the same held-out episodes (seeds and, with a prior, media); returns
+    numbers, traces and the first decisions.
 
-    ``oracle`` holds the planner's keyword arguments (``agents.oracle.PlannerController``);
-    ``{}`` uses its defaults and ``None`` leaves it out.
+    ``oracle`` holds the planner's keyword arguments (``agents.oracle.PlannerController``; with a prior it
+    plans about each episode's ``K*``), ``None`` leaves it out; it plays the first ``oracle_episodes`` episodes
+    only (default all), one per held-out medium at least, and its comparisons are paired on those.
+    ``workspace_use`` adds the controller that uses the workspace on purpose (``agents.media``).
     """
     kwargs = {**(env_kwargs or {}), "control": control}
-    dim = task_config(kwargs).action_dim
+    config = task_config(kwargs)
     ppo = PolicyController(model_dir, env_kwargs=kwargs) if model_dir is not None else None  # checked before any work
-    planner = PlannerController(kwargs, **oracle) if oracle is not None else None
     if baselines is None:
         if verbose:
-            print(f"[{control}] sweeping constants and tuning the threshold rule on training seeds", flush=True)
-        baselines = {"constant": sweep_constant(n_episodes=tune_episodes, seed=TRAIN_SEED, **kwargs),
-                     "rule": tune_threshold_rule(n_episodes=tune_episodes, seed=TRAIN_SEED, **kwargs)}
-    const = controller_from_dict(baselines["constant"])
-    rule = controller_from_dict(baselines["rule"])
+            print(f"[{control}] tuning the baselines on training seeds", flush=True)
+        baselines = tune_baselines(kwargs, tune_episodes=tune_episodes, verbose=verbose)
+    table = ConstantTable.from_dict(baselines["table"]) if "table" in baselines else None
+    media, strata = evaluation_media(kwargs, n_episodes)
     controllers: dict[str, Controller] = {}
     if ppo is not None:
         controllers["PPO"] = ppo
-    controllers["best constant"] = const
-    controllers["threshold rule"] = rule
-    controllers["random"] = RandomController(dim)
-    if planner is not None:
-        controllers["oracle"] = planner
+    controllers["best constant"] = controller_from_dict(baselines["constant"])
+    if table is not None:
+        controllers["clairvoyant constant"] = ClairvoyantController(table, kwargs)
+        probe = baselines.get("probe", {})
+        controllers["probe-then-commit rule"] = ProbeController(table, kwargs, n_probe=probe.get("n_probe", 5),
+                                                                threshold=probe.get("threshold", 0.53))
+    controllers["threshold rule"] = controller_from_dict(baselines["rule"])
+    controllers["random"] = RandomController(config.action_dim)
+    if oracle is not None:
+        controllers["oracle"] = PlannerController(kwargs, **({"around": table, **oracle} if table is not None
+                                                             else oracle))
+    if workspace_use and table is not None and config.workspace is not None:
+        controllers["workspace pull"] = WorkspaceController(table, kwargs, direction=-1, factor=1.5, reach=0.6,
+                                                            threshold=0.3)
     results: dict[str, Any] = {"control": control, "env_kwargs": kwargs, "seed": seed, "episodes": n_episodes,
+                               "media": media, "strata": strata, "K_range": list(config.K_range),
                                "baselines": baselines, "controllers": {}, "traces": {}, "seconds": {}}
     for name, ctrl in controllers.items():
         t0 = time.perf_counter()
-        st = run_episodes(ctrl, n_episodes=n_episodes, seed=seed, num_envs=num_envs, **kwargs)
-        results["controllers"][name] = {**summarise(st), "setting": ctrl.describe()}
+        n = n_episodes if name != "oracle" or oracle_episodes is None else min(n_episodes, oracle_episodes)
+        st = run_episodes(ctrl, n_episodes=n, seed=seed, num_envs=min(num_envs, n), media=None if media is None
+                          else media[:n], **kwargs)
+        results["controllers"][name] = {**summarise(st, strata[:n]), "setting": ctrl.describe()}
         results["seconds"][name] = time.perf_counter() - t0
         results["traces"][name] = {k: v.tolist() for k, v in st.traces.items()}
         if verbose:
             r = results["controllers"][name]["returns"]
-            print(f"[{control}] {name:15s} return {r['mean']:8.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] "
+            print(f"[{control}] {name:22s} return {r['mean']:8.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
-    c = results["controllers"]
-    if "PPO" in c and "oracle" in c:
-        share = gain_share(c["PPO"]["returns"]["values"], c["best constant"]["returns"]["values"],
-                           c["oracle"]["returns"]["values"])
-        results["ppo_share_of_oracle_gain"] = {"point": _finite_or_none(share[0]),
-                                               "ci95": [_finite_or_none(share[1]), _finite_or_none(share[2])]}
+    results["shares"] = shares(results)
     return results
+
+
+def shares(results: dict[str, Any]) -> dict[str, Any]:
+    """Each learner's share of the bound's gain over the best constant, paired by episode.
+
+    The bound is the clairvoyant constant where the task has a prior (the gap the hidden medium opens),
+    else the planner.  The planner's own share is taken on the episodes it played.
+    """
+    c = results["controllers"]
+    bound = "clairvoyant constant" if "clairvoyant constant" in c else "oracle" if "oracle" in c else None
+    out: dict[str, Any] = {"bound": bound}
+    if bound is None:
+        return out
+    for name in ("PPO", "probe-then-commit rule", "threshold rule", "oracle", "workspace pull"):
+        if name not in c or name == bound:
+            continue
+        n = len(c[name]["returns"]["values"])
+        values = [np.asarray(c[k]["returns"]["values"][:n], dtype=float) for k in (name, "best constant", bound)]
+        point, lo, hi = paired_share(*values, results["strata"][:n])
+        out[name] = {"point": _finite_or_none(point), "ci95": [_finite_or_none(lo), _finite_or_none(hi)],
+                     "episodes": n}
+    return out
 
 
 def _setting(r: dict[str, Any]) -> str:
     setting = r.get("setting", {})
-    if "threshold" in setting:
+    if "threshold" in setting and "high" in setting:
         return f"a={setting['high']} if F>{setting['threshold']:g} else {setting['low']}"
+    if "n_probe" in setting:
+        return f"{setting['n_probe']} probes, mean force > {setting['threshold']:g}"
+    if "K_star" in setting:
+        return "K*(k_t), told the medium"
     if "action" in setting:
         return f"a={setting['action']}"
     if "horizon" in setting:
-        return f"horizon {setting['horizon']}, {setting['n_candidates']} sequences"
+        around = ", about K*" if setting.get("around") else ""
+        return f"horizon {setting['horizon']}, {setting['n_candidates']} sequences{around}"
+    if "direction" in setting:
+        return f"K*(k_t) x{setting['factor']:g} swings until {setting['reach']:g} W"
     return ""
 
 
@@ -141,65 +239,128 @@ def _fmt(metric: dict[str, Any], spec: str, ci: bool = False) -> str:
 
 def share_text(share: dict[str, Any]) -> str:
     """``point [low, high]``, with ``-`` for undefined bounds."""
+    if share["point"] is None:
+        return "undefined"
     lo, hi = (f"{x:.2f}" if x is not None else "-" for x in share["ci95"])
     return f"{share['point']:.2f} [{lo}, {hi}]"
 
 
+def K_error(results: dict[str, Any], name: str) -> float | None:
+    """Median over episodes of ``|log10(K settled / K*(k_t))|``: how far from its medium's best constant a
+    controller settles (in decades)."""
+    table = results["baselines"].get("table")
+    r = results["controllers"][name]
+    if table is None or "settled_K" not in r:
+        return None
+    K_star = ConstantTable.from_dict(table).K_star(np.asarray(r["medium_k_t"]["values"], dtype=float))
+    return float(np.median(np.abs(np.log10(np.asarray(r["settled_K"]["values"], dtype=float) / K_star))))
+
+
 def markdown_table(results: dict[str, Any]) -> str:
-    """The results of one control mode as a Markdown table (and PPO's share of the oracle's gain)."""
-    lines = [f"control = `{results['control']}`, {results['episodes']} held-out episodes "
-             f"(seeds {results['seed']}...); per km = per 1000 cells of relative advance", "",
-             "| controller | return (95% CI) | relative advance | work per distance (95% CI) | spanning per km |"
-             " slip per spanning | large per km | stop travel | time-avg force | setting |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    """The results of one control mode as a Markdown table, then each learner's share of the bound's gain."""
+    first, last = results["seed"], results["seed"] + results["episodes"] - 1
+    seeds = f"seed {first}" if first == last else f"seeds {first} to {last}"
+    prior = results.get("media") is not None
+    where = (f", each in one of {len(set(results['strata']))} held-out media log-spaced over the prior"
+             if prior else "")
+    lines = [f"Control `{results['control']}`: {results['episodes']} held-out episodes ({seeds}{where}) per "
+             f"controller; 95% intervals from a bootstrap within each medium. \"Per km\" is per 1000 cells of "
+             f"relative advance.", ""]
+    if prior:
+        lines += ["| controller | return (95% CI) | settled K off K* (decades) | work per distance | spanning per km |"
+                  " slip per spanning | cylinder range | terminated | setting |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+    else:
+        lines += ["| controller | return (95% CI) | relative advance | work per distance (95% CI) | spanning per km |"
+                  " slip per spanning | large per km | stop travel | time-avg force | setting |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in results["controllers"].items():
-        lines.append(f"| {name} | {_fmt(r['returns'], '.1f', True)} | {_fmt(r['relative_advance'], '.0f')} | "
-                     f"{_fmt(r['work_per_distance'], '.4f', True)} | {_fmt(r['spanning_per_distance'], '.1f')} | "
-                     f"{_fmt(r['slip_per_spanning'], '.2f')} | {_fmt(r['large_per_distance'], '.1f')} | "
-                     f"{_fmt(r['stop_travel'], '.0f')} | {_fmt(r['mean_force'], '.3f')} | {_setting(r)} |")
-    share = results.get("ppo_share_of_oracle_gain")
-    if share is not None and share["point"] is None:
-        lines += ["", "PPO's share of the oracle's gain: undefined (the oracle does not beat the best constant)"]
-    elif share is not None:
-        lines += ["", f"PPO's share of the oracle's gain over the best constant: {share_text(share)} (bootstrap 95%)"]
+        n = r["episodes"]
+        label = name if n == results["episodes"] else f"{name} ({n} episodes)"
+        if prior:
+            err = K_error(results, name)
+            terminated = int(round(r["terminated"]["mean"] * n)) if r["terminated"]["mean"] is not None else 0
+            lines.append(f"| {label} | {_fmt(r['returns'], '.1f', True)} | {'-' if err is None else f'{err:.2f}'} | "
+                         f"{_fmt(r['work_per_distance'], '.4f')} | {_fmt(r['spanning_per_distance'], '.0f')} | "
+                         f"{_fmt(r['slip_per_spanning'], '.2f')} | {_fmt(r['cylinder_range'], '.1f')} | "
+                         f"{terminated} | {_setting(r)} |")
+        else:
+            lines.append(f"| {label} | {_fmt(r['returns'], '.1f', True)} | {_fmt(r['relative_advance'], '.0f')} | "
+                         f"{_fmt(r['work_per_distance'], '.4f', True)} | {_fmt(r['spanning_per_distance'], '.1f')} | "
+                         f"{_fmt(r['slip_per_spanning'], '.2f')} | {_fmt(r['large_per_distance'], '.1f')} | "
+                         f"{_fmt(r['stop_travel'], '.0f')} | {_fmt(r['mean_force'], '.3f')} | {_setting(r)} |")
+    sh = results.get("shares", {})
+    bound = sh.get("bound")
+    if bound is not None:
+        what = "the gap between the best constant and the clairvoyant constant" if bound == "clairvoyant constant" \
+            else "the oracle's gain over the best constant"
+        parts = [f"{name} {share_text(share)}" for name, share in sh.items() if name != "bound"]
+        if parts:
+            lines += ["", f"Share of {what} (paired by episode, bootstrap 95% interval): " + "; ".join(parts) + "."]
     return "\n".join(lines) + "\n"
 
 
 def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200) -> None:
     """One panel per controller: the normalised force over the first ``window`` decisions of one
-    held-out episode, with spanning avalanches marked, and the control setting underneath."""
+    held-out episode, with spanning avalanches marked, and the control setting underneath.
+
+    All force panels share one y-range and all setting panels another (the task's whole ``K`` or ``v``
+    range; ``K`` on a log scale with ticks at 1, 2, 5, 10, ...), so the controllers can be compared at a
+    glance; the legend sits above the panels, where it covers no trace.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import FuncFormatter, NullFormatter
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
 
     control = results["control"]
     key = "v" if control == "velocity" else "K"
+    config = task_config(results["env_kwargs"])
+    low, high = config.v_range if key == "v" else config.K_range
     names = [n for n in results["traces"] if n != "random"]
-    fig, axes = plt.subplots(2 * len(names), 1, figsize=(10, 2.6 * len(names)), sharex=True,
+    fig, axes = plt.subplots(2 * len(names), 1, figsize=(10, 2.6 * len(names) + 0.6), sharex=True,
                              gridspec_kw={"height_ratios": [2, 1] * len(names)})
+    force_axes, setting_axes = axes[0::2], axes[1::2]
+    for ax in force_axes[1:]:
+        ax.sharey(force_axes[0])
+    for ax in setting_axes[1:]:
+        ax.sharey(setting_axes[0])
     for i, name in enumerate(names):
         tr = {k: np.asarray(v)[:window] for k, v in results["traces"][name].items()}
         x = np.arange(1, tr["force"].size + 1)
-        ax_f, ax_c = axes[2 * i], axes[2 * i + 1]
+        ax_f, ax_c = force_axes[i], setting_axes[i]
         ax_f.plot(x, tr["force"], lw=1.2, color="C0")
         span = np.flatnonzero(tr["spanning"] > 0)
-        ax_f.plot(x[span], tr["force"][span], "v", color="C3", ms=5, label="spanning avalanche")
+        ax_f.plot(x[span], tr["force"][span], "v", color="C3", ms=5)
         ax_f.set_ylabel("(F-F0)/F_scale")
         ax_f.set_title(f"{name}", loc="left", fontsize=11)
-        if i == 0:
-            ax_f.legend(loc="upper right", fontsize=8)
         ax_c.step(x, tr[key], where="post", lw=1.2, color="C2")
         ax_c.set_ylabel(key)
-        if key == "K":
-            ax_c.set_yscale("log")
-            ax_c.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
-            ax_c.yaxis.set_minor_formatter(NullFormatter())
+    if key == "K":
+        setting_axes[0].set_yscale("log")
+        setting_axes[0].set_ylim(low / 1.25, high * 1.25)
+        # Labelled decades (1, 10, 100 for the default range), and 1-2-5 steps when the range spans
+        # less than two decades: fixed ticks, as matplotlib's LogLocator labels nothing on a panel this short.
+        steps = (1.0,) if high / low >= 100 else (1.0, 2.0, 5.0)
+        ticks = [m * 10.0**e for e in range(int(np.floor(np.log10(low))), int(np.ceil(np.log10(high))) + 1)
+                 for m in steps if low <= m * 10.0**e <= high]
+        setting_axes[0].yaxis.set_major_locator(FixedLocator(ticks))
+        setting_axes[0].yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+        setting_axes[0].yaxis.set_minor_formatter(NullFormatter())
+    else:
+        pad = 0.1 * (high - low)  # a setting at either end of the range stays clear of the frame
+        setting_axes[0].set_ylim(low - pad, high + pad)
     axes[-1].set_xlabel("decision (2 time units each)")
+    handles = [Line2D([], [], color="C0", lw=1.2, label="force"),
+               Line2D([], [], color="C3", marker="v", ls="", ms=5, label="spanning avalanche"),
+               Line2D([], [], color="C2", lw=1.2, label=f"{key} setting")]
     fig.suptitle(f"control={control}: first {window} decisions of held-out episode seed {results['seed']}",
                  fontsize=12)
-    fig.tight_layout()
+    fig.legend(handles=handles, loc="upper right", ncol=3, fontsize=8, frameon=False,
+               bbox_to_anchor=(0.99, 0.985 - 0.25 / fig.get_figheight()))
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.45 / fig.get_figheight()))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

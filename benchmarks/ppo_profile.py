@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _busy import busy_process, load  # noqa: E402
 
 from agents.envs import make_vec_env  # noqa: E402
+from agents.train_ppo import quiet_logger  # noqa: E402
 from agents.zoo import Recipe  # noqa: E402
 
 SAC_ENVS = 4
@@ -50,6 +51,7 @@ def make(algo: str, threads: int, seed: int = 0):
     else:
         venv, timed = make_vec_env(SAC_ENVS, seed, {}, None, 0.99)
         model = SAC("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, learning_starts=200)
+    quiet_logger(model)
     return model, timed, timed.venv
 
 

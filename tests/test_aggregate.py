@@ -56,3 +56,30 @@ def test_gain_share_on_known_cases():
     assert all(np.isnan(gain_share([1.0], oracle, constant)))  # the oracle does not beat the constant
     point, lo, hi = gain_share([4.0, 6.0, 5.0, 5.0], constant, oracle, seed=0)
     assert point == 0.5 and lo < 0.5 < hi
+
+
+def test_stratified_mean_ci_resamples_within_media():
+    from agents.aggregate import stratified_mean_ci
+
+    # Each stratum holds one value repeated: resampling within strata cannot move the mean at all.
+    values, strata = [1.0, 1.0, 5.0, 5.0, np.nan], ["a", "a", "b", "b", "b"]
+    assert stratified_mean_ci(values, strata) == (3.0, 3.0, 3.0)
+    # A pooled bootstrap would mix them; a noisy stratum widens the interval around the exact mean.
+    m, lo, hi = stratified_mean_ci([0.0, 2.0, 10.0, 10.0], [0, 0, 1, 1], reps=4000)
+    assert m == 5.5 and 5.0 <= lo < 5.5 < hi <= 6.0
+    assert np.isnan(stratified_mean_ci([np.nan], [0])[0])
+
+
+def test_paired_share_on_known_cases():
+    from agents.aggregate import paired_share
+
+    strata = [0, 0, 1, 1]
+    const = np.array([10.0, 12.0, 20.0, 22.0])
+    bound = const + 4.0
+    # A learner that is always half way: exactly 0.5, whatever the resampling (paired differences are constant).
+    assert paired_share(const + 2.0, const, bound, strata) == (0.5, 0.5, 0.5)
+    point, lo, hi = paired_share(const + np.array([1.0, 3.0, 2.0, 2.0]), const, bound, strata, reps=4000)
+    assert point == 0.5 and lo < 0.5 < hi and 0.25 <= lo and hi <= 0.75
+    assert all(np.isnan(x) for x in paired_share(const, const, const, strata))
+    with pytest.raises(ValueError, match="paired"):
+        paired_share(const, const, bound, [0, 1])
