@@ -188,6 +188,24 @@ def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str
     return results
 
 
+def oracle_settings(env_kwargs: dict[str, Any], horizon: int | None, n_episodes: int,
+                    levels: int = 3) -> tuple[dict[str, Any] | None, int | None]:
+    """The planner's keyword arguments and episode count for a task (``None``: no planner for horizon 0).
+
+    With a medium prior the planner plans about each episode's ``K*`` (levels within 0.1 decade of it, the
+    width of a return peak), over a horizon of 10 decisions by default, on one episode per held-out
+    medium (it is the costliest controller); on a fixed scene, over the action range, horizon 2.
+    """
+    prior = has_prior(env_kwargs)
+    if horizon is None:
+        horizon = 10 if prior else 2
+    if horizon == 0:
+        return None, None
+    if prior:
+        return {"horizon": horizon, "levels": np.linspace(-0.1, 0.1, levels).tolist()}, min(n_episodes, EVAL_MEDIA)
+    return {"horizon": horizon, "levels": np.linspace(-1.0, 1.0, levels).tolist()}, None
+
+
 def shares(results: dict[str, Any]) -> dict[str, Any]:
     """Each learner's share of the bound's gain over the best constant, paired by episode.
 

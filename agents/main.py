@@ -1,14 +1,22 @@
-"""The main job: train PPO for each control mode, tune the baselines, evaluate, and report.
+"""The main job: tune the baselines, train PPO, evaluate everything on held-out episodes, and report.
 
-For every ``--control`` (default: stiffness and velocity) it trains PPO with the
-default budget, sweeps the constant settings and tunes the threshold rule on
-training seeds, evaluates all controllers on held-out seeds, prints the
-Markdown table and writes into ``--out``:
+On the default task, ``JamDrag-v0``, every episode draws a hidden medium.  The job:
 
-* ``results.md`` and ``results.json`` (all numbers, including the baselines' settings);
-* ``forces_<control>.png``: one panel per controller, the force over the first 200 decisions of a
-  held-out episode with the spanning avalanches marked and the control setting underneath;
-* ``ppo_<control>/``: the model, normaliser, checkpoints and ``learning_curve.png``.
+1. plays every constant ``K`` of a grid in 7 training media (training seeds): the constant table, whose
+   best single constant is the best any holder that does not know the medium can do, and whose ``K*(k_t)``
+   the clairvoyant constant holds (the bound of a constant holder); tunes the probe-then-commit rule
+   and the threshold rule on training seeds;
+2. trains PPO (one seed, ``ppo.yml``'s budget for the task);
+3. evaluates PPO, the best constant, the clairvoyant constant, the probe rule, the threshold rule, a
+   random policy and the planner on held-out episodes in 16 held-out media;
+4. writes into ``--out``: ``results.md`` and ``results.json`` (every number, the baselines' settings),
+   ``settled_K.png`` (the K each controller settles on against the medium's k_t, with K*(k_t)),
+   ``first_decisions.png`` (does PPO probe?), ``constant_returns.png`` (the constant holders against
+   K/k_t), ``forces_<control>.png`` (the force and K over the first decisions of one episode) and
+   ``ppo_<control>/`` (model, normaliser, checkpoints, ``learning_curve.png``).
+
+A fixed-scene task (``--task JamDragStroke-v0``) runs the same job with the grid-swept constant and the
+planner as its baselines (no medium to identify).
 
     python -m agents.main --out runs/main
     python -m agents.main --smoke          # every part of the job on a budget of seconds (CI)
@@ -25,22 +33,19 @@ from pathlib import Path
 
 import jam_env
 
-from .baselines import TRAIN_SEED, sweep_constant, tune_threshold_rule
 from .cli import check_out_dir, check_positive, task_env_kwargs
-from .evaluate import EVAL_SEED, evaluate, markdown_table, plot_traces
+from .evaluate import EVAL_SEED, evaluate, has_prior, markdown_table, oracle_settings, plot_traces, tune_baselines
+from .figures import plot_constant_returns, plot_first_decisions, plot_settled_K
+from .media import ConstantTable
 from .train_ppo import train
+from .zoo import Recipe
 
-#: Default PPO budget per control mode: both modes converge well before it (stiffness by about
-#: 50k steps, velocity by about 150k), and 5 seeds at this budget match 5 at 400k (docs/agents.md,
-#: "Training budget").  The whole job takes about 2 minutes on an idle 2-core machine.
-DEFAULT_TIMESTEPS = 200_000
-
-#: The budget of each step of the job; ``--smoke`` swaps in the second: one PPO rollout and update per
-#: mode, one tuning episode per candidate, two held-out episodes, a one-decision oracle.  It runs every
-#: part of the job (training, tuning, evaluation, figures, results) in well under a minute: a check of
-#: the code path, e.g. in CI, whose numbers mean nothing.
-BUDGETS = {"timesteps": (DEFAULT_TIMESTEPS, 2048), "episodes": (32, 2), "tune_episodes": (8, 1),
-           "oracle_horizon": (2, 1)}
+#: The budget of each step of the job, ``None``: the task's own (PPO steps: ``ppo.yml``'s ``n_timesteps``;
+#: the planner: ``oracle_settings``).  ``--smoke`` swaps in the second: one PPO rollout and update, one
+#: tuning episode per candidate, two held-out episodes, a one-decision oracle.  It runs every part of the
+#: job (tuning, training, evaluation, figures, results) in about a minute: a check of the code path, e.g.
+#: in CI, whose numbers mean nothing.
+BUDGETS = {"timesteps": (None, 4096), "episodes": (32, 2), "tune_episodes": (4, 1), "oracle_horizon": (None, 1)}
 
 
 def _compare(a: dict, b: dict) -> str:
@@ -58,24 +63,32 @@ def _intervals(a: dict, b: dict) -> str:
 
 
 def verdict(results: dict) -> list[str]:
-    """One sentence per learner and baseline on the return and the drag work (95% CIs over episodes).
+    """Whole sentences on the learners against the baselines, judged by the 95% intervals.
 
-    PPO's share of the oracle's gain is stated under the table (``markdown_table``), not repeated here.
+    The shares of the bound's gain are stated under the table (``markdown_table``), not repeated here.
     """
     c = results["controllers"]
     lines = []
-    for learner in ("PPO", "oracle"):
-        if learner not in c:
-            continue
+    if "clairvoyant constant" in c:
+        a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
+        gap = a["mean"] - b["mean"]
+        lines.append(f"Knowing the medium is worth {gap:.1f} points ({100 * gap / abs(b['mean']):.1f}% of the best "
+                     f"constant's return): the clairvoyant constant's return, {a['mean']:.1f}, is {_compare(a, b)} "
+                     f"the best single constant's, {b['mean']:.1f} ({_intervals(a, b)}).")
+    learners = [n for n in ("PPO", "probe-then-commit rule", "oracle") if n in c]
+    for learner in learners:
         for name in ("best constant", "threshold rule"):
-            a, b = c[learner], c[name]
-            ra, rb = a["returns"], b["returns"]
-            wa, wb = a["work_per_distance"], b["work_per_distance"]
+            ra, rb = c[learner]["returns"], c[name]["returns"]
             subject = "PPO's" if learner == "PPO" else f"The {learner}'s"
-            lines.append(f"{subject} return, {ra['mean']:.1f}, is {_compare(ra, rb)} the {name}'s, "
-                         f"{rb['mean']:.1f} ({_intervals(ra, rb)}); its drag work per distance, "
-                         f"{wa['mean']:.4f}, is {_compare(wa, wb)} the {name}'s, {wb['mean']:.4f} "
-                         f"({_intervals(wa, wb)}).")
+            if len(ra["values"]) != len(rb["values"]):
+                subject += f" (on its {len(ra['values'])} episodes)"
+            line = f"{subject} return, {ra['mean']:.1f}, is {_compare(ra, rb)} the {name}'s, {rb['mean']:.1f} " \
+                   f"({_intervals(ra, rb)})"
+            if "clairvoyant constant" not in c:
+                wa, wb = c[learner]["work_per_distance"], c[name]["work_per_distance"]
+                line += (f"; its drag work per distance, {wa['mean']:.4f}, is {_compare(wa, wb)} the {name}'s, "
+                         f"{wb['mean']:.4f} ({_intervals(wa, wb)})")
+            lines.append(line + ".")
     return lines
 
 
@@ -85,7 +98,7 @@ def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
         if getattr(args, name) is None:
             setattr(args, name, smoke if args.smoke else full)
     check_positive(parser, args, ("timesteps", "episodes", "tune_episodes"))
-    if args.oracle_horizon < 0:
+    if args.oracle_horizon is not None and args.oracle_horizon < 0:
         parser.error(f"--oracle-horizon must be >= 0; got {args.oracle_horizon}")
     check_out_dir(parser, args.out)
     return task_env_kwargs(parser, args.task, args.env_kwarg, args.control)
@@ -93,7 +106,8 @@ def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.main", description=__doc__.split("\n\n")[0])
-    budget = {name: f"default {full}, with --smoke {smoke}" for name, (full, smoke) in BUDGETS.items()}
+    budget = {name: f"default {'the task' + chr(39) + 's' if full is None else full}, with --smoke {smoke}"
+              for name, (full, smoke) in BUDGETS.items()}
     parser.add_argument("--out", default="runs/main", help="output directory, created with its parents if missing")
     parser.add_argument("--smoke", action="store_true",
                         help="a budget of seconds for every part of the job (CI); the numbers mean nothing")
@@ -115,47 +129,56 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    timesteps = args.timesteps if args.timesteps is not None else Recipe.load(env_id=args.task).n_timesteps
     report = {"command": " ".join(["python -m agents.main", *(sys.argv[1:] if argv is None else argv)]),
-              "task": args.task, "env_kwargs": env_kwargs, "timesteps": args.timesteps, "seed": args.seed,
+              "task": args.task, "env_kwargs": env_kwargs, "timesteps": timesteps, "seed": args.seed,
               "eval_seed": EVAL_SEED, "smoke": args.smoke, "modes": {}}
     tables = []
     for control in args.control:
         kwargs = {**env_kwargs, "control": control}
-        print(f"== control={control}: training PPO for {args.timesteps} steps", flush=True)
+        print(f"== control={control}: tuning the baselines on training seeds", flush=True)
+        t_tune = time.perf_counter()
+        baselines = tune_baselines(kwargs, tune_episodes=args.tune_episodes, verbose=not args.no_progress)
+        t_tune = time.perf_counter() - t_tune
+        print(f"== control={control}: training PPO for {timesteps} steps", flush=True)
         t_train = time.perf_counter()
-        training = train(out=out / f"ppo_{control}", timesteps=args.timesteps, seed=args.seed, control=control,
-                         env_kwargs=env_kwargs, resume=args.resume, progress=not args.no_progress)
+        training = train(out=out / f"ppo_{control}", timesteps=timesteps, seed=args.seed, task=args.task,
+                         control=control, env_kwargs=env_kwargs, resume=args.resume, progress=not args.no_progress)
         if training["interrupted"]:
             print("interrupted; rerun with --resume")
             return 130
         t_train = time.perf_counter() - t_train
-        print(f"== control={control}: tuning baselines on training seeds", flush=True)
-        t_eval = time.perf_counter()
-        baselines = {"constant": sweep_constant(n_episodes=args.tune_episodes, seed=TRAIN_SEED, **kwargs),
-                     "rule": tune_threshold_rule(n_episodes=args.tune_episodes, seed=TRAIN_SEED, **kwargs)}
         print(f"== control={control}: evaluating on {args.episodes} held-out episodes", flush=True)
-        oracle = {"horizon": args.oracle_horizon} if args.oracle_horizon > 0 else None
+        t_eval = time.perf_counter()
+        oracle, oracle_episodes = oracle_settings(kwargs, args.oracle_horizon, args.episodes)
         results = evaluate(model_dir=out / f"ppo_{control}", control=control, env_kwargs=env_kwargs,
-                           n_episodes=args.episodes, baselines=baselines, oracle=oracle)
+                           n_episodes=args.episodes, baselines=baselines, oracle=oracle,
+                           oracle_episodes=oracle_episodes, verbose=not args.no_progress)
         plot_traces(results, out / f"forces_{control}.png")
+        if has_prior(kwargs):
+            table = ConstantTable.from_dict(baselines["table"])
+            plot_settled_K(results, table, out / "settled_K.png")
+            plot_first_decisions(results, out / "first_decisions.png")
+            plot_constant_returns(table, out / "constant_returns.png")
         results["verdict"] = verdict(results)
         results["training"] = training
         # Beside evaluate()'s per-controller times, not instead of them.
-        results["seconds"].update(train=t_train, baselines_and_eval=time.perf_counter() - t_eval)
+        results["seconds"].update(tune=t_tune, train=t_train, evaluate=time.perf_counter() - t_eval)
         report["modes"][control] = results
-        table = (f"## Control: {control}\n\n" + markdown_table(results) + "\n"
-                 + "\n".join(f"- {v}" for v in results["verdict"]) + "\n")
-        tables.append(table)
-        print(table, flush=True)
+        table_md = (f"## Control: {control}\n\n" + markdown_table(results) + "\n"
+                    + "\n".join(f"- {v}" for v in results["verdict"]) + "\n")
+        tables.append(table_md)
+        print(table_md, flush=True)
     report["wall_seconds"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(report, indent=2))
-    title = f"# The main job on {args.task}: PPO ({args.timesteps} steps per mode) against the baselines\n\n"
+    title = f"# The main job on {args.task}: PPO ({timesteps} steps) against the baselines\n\n"
     if args.smoke:
         title += ("A smoke run (`--smoke`): every part of the job on a budget of seconds. Its numbers mean "
                   "nothing.\n\n")
     (out / "results.md").write_text(title + "\n".join(tables))
     print("\n".join(tables))
-    print(f"total {report['wall_seconds'] / 60:.1f} min; results in {out}/results.md, results.json, "
+    figures = "settled_K.png, first_decisions.png, constant_returns.png, " if has_prior(env_kwargs) else ""
+    print(f"total {report['wall_seconds'] / 60:.1f} min; results in {out}/results.md, results.json, {figures}"
           f"forces_*.png, ppo_*/learning_curve.png")
     return 0
 
