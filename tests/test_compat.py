@@ -52,7 +52,8 @@ def test_every_old_path_warns_and_is_the_new_module():
 def test_new_paths_import_without_warnings():
     code = ("import warnings; warnings.simplefilter('error')\n"
             "import jam_env, jam_env.engine.batch, jam_env.task.vector, jam_env.task.render, jam_env.task.sb3, "
-            "jam_env.paper.reproduce, jam_env.paper.analysis.executors\nprint('ok')")
+            "jam_env.paper.reproduce, jam_env.paper.experiment, jam_env.paper.figures, "
+            "jam_env.paper.analysis.executors\nprint('ok')")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr
 
