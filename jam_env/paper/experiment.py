@@ -184,6 +184,7 @@ class Figure:
     """
 
     name = ""
+    png = ""  #: the file name of its plot ("" for a figure drawn into another one's)
     claims: tuple[dict[str, Any], ...] = ()
 
     def tasks(self, budget: Budget) -> list[dict[str, Any]]:
@@ -197,9 +198,9 @@ class Figure:
     def analyse(self, found: Findings) -> None:
         """Add this figure's ``results.json`` entries and plot data to ``found``."""
 
-    def plot(self, found: Findings, plt: Any) -> list[tuple[Any, str]]:
-        """Matplotlib figures and their file names."""
-        return []
+    def plot(self, found: Findings, plt: Any) -> Any:
+        """The matplotlib figure saved as ``png``."""
+        raise NotImplementedError
 
     def task(self, key: tuple, kind: str, **fields: Any) -> dict[str, Any]:
         """A ``run_task`` dict of ``kind`` tagged ``(self.name, *key)``."""

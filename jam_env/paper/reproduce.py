@@ -123,8 +123,9 @@ def save_figures(found: Findings, outdir: Path) -> list[Path]:
 
     paths = []
     for figure in FIGURES:
-        for fig, name in figure.plot(found, plt):
-            path = outdir / name
+        if figure.png:
+            fig = figure.plot(found, plt)
+            path = outdir / figure.png
             fig.tight_layout()
             fig.savefig(path, dpi=110)
             plt.close(fig)

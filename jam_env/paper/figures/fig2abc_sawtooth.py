@@ -14,6 +14,7 @@ class Sawtooth(Figure):
     """Fig. 2a-c: the sawtooth's ramps are straight, with slope ``(1/v) dF/dt = K``."""
 
     name = "2abc"
+    png = "fig2abc_sawtooth.png"
     claims = (
         {"key": "sawtooth_ramp_r2", "figure": "2a-c", "what": "ramp linearity r^2 (worst scene)",
          "paper": 1.0, "tol": 0.01, "kind": "min"},
@@ -50,4 +51,4 @@ class Sawtooth(Figure):
             ax.set_title(self.labels[scene], fontsize=9)
             ax.set_ylabel("F(t)")
         axes[-1].set_xlabel("t (steps)")
-        return [(fig, "fig2abc_sawtooth.png")]
+        return fig

@@ -18,6 +18,7 @@ class MeanForce(Figure):
     """Fig. 2d: ``F/d ~ H^2`` for d = 1 and 5 (the sweep also runs K = 5 for the period's collapse)."""
 
     name = "2d"
+    png = "fig2d_mean_force.png"
     claims = (
         {"key": "mean_force_slope", "figure": "2d", "what": "slope of log(F/d) vs log H",
          "paper": 2.0, "tol": 0.03, "kind": "abs"},
@@ -66,4 +67,4 @@ class MeanForce(Figure):
         ax.plot(hh, np.exp(fs["intercept"]) * hh ** fs["value"], "k-", lw=0.8, label=f"slope {fs['value']:.3f}")
         ax.set(xscale="log", yscale="log", xlabel="H", ylabel=r"$\bar F/d$", title="Fig. 2d")
         ax.legend()
-        return [(fig, "fig2d_mean_force.png")]
+        return fig

@@ -14,6 +14,7 @@ class PowerSpectrum(Figure):
     """Fig. 2e: the force's power spectrum falls as ``f^-2`` and peaks at ``1/T``; inset from Fig. 2d's sweep."""
 
     name = "2e"
+    png = "fig2e_power_spectrum.png"
     claims = (
         {"key": "psd_tail_exponent", "figure": "2e", "what": "PSD tail exponent",
          "paper": -2.0, "tol": 0.15, "kind": "abs"},
@@ -49,4 +50,4 @@ class PowerSpectrum(Figure):
         ax.set(xlabel="f (1/step)", ylabel="PS", title="Fig. 2e (d=1, H=1000)")
         ax.legend(loc="lower left")
         Period.draw_inset(ax, found)
-        return [(fig, "fig2e_power_spectrum.png")]
+        return fig

@@ -24,6 +24,7 @@ class AvalancheSizes(Figure):
     the system-spanning avalanches nucleate."""
 
     name = "3a"
+    png = "fig3a_avalanche_sizes.png"
     claims = (
         *({"key": f"tau[{name}]", "figure": "3a", "what": f"tau, {name}", "paper": 2.4, "tol": 0.1,
            "kind": "abs"} for name in FIG3A_SETS),
@@ -74,4 +75,4 @@ class AvalancheSizes(Figure):
         h = data["depth_hist"]
         edges = np.asarray(h["edges"])
         ins.bar(0.5 * (edges[:-1] + edges[1:]), h["counts"], width=np.diff(edges), color="gray")
-        return [(fig, "fig3a_avalanche_sizes.png")]
+        return fig

@@ -10,6 +10,7 @@ class SoftGrains(Figure):
     """Fig. 3b: soft grains (``k0 = 1e-6``) give exponentially distributed avalanche sizes."""
 
     name = "3b"
+    png = "fig3b_soft_grains.png"
     claims = (
         {"key": "soft_loglik_ratio_powerlaw_vs_exponential", "figure": "3b",
          "what": "soft grains: R (PL vs exp), KS xmin", "paper": "R<0", "tol": 0.01, "kind": "negative"},
@@ -55,4 +56,4 @@ class SoftGrains(Figure):
         ax.set(xlabel="s", ylabel="P(s)", title=r"Fig. 3b ($k_0=10^{-6}$)")
         tr = data["trace"]
         inset(ax, [0.5, 0.55, 0.47, 0.4], "F(t)").plot(tr["t"], tr["force"], lw=0.5)
-        return [(fig, "fig3b_soft_grains.png")]
+        return fig

@@ -12,6 +12,7 @@ class LoadStep(Figure):
     """Not in the paper: ``tau`` of the Fig. 3a base set against the loading per step ``v*dt``."""
 
     name = "load_step"
+    png = "tau_vs_load_step.png"
 
     def tasks(self, budget):
         return [self.task((vdt,), "cycles", params=paper_params(dt=vdt), seed=400 + seed,
@@ -47,4 +48,4 @@ class LoadStep(Figure):
             ax.text(x[0], y + 0.01, lab, fontsize=7)
         ax.set(xscale="log", xlabel="loading per step dU / threshold span", ylabel="tau (KS xmin)",
                title="Avalanche exponent vs load step (d=1, H=1000)")
-        return [(fig, "tau_vs_load_step.png")]
+        return fig
