@@ -15,14 +15,25 @@ with the project:
 Anything with ``map(fn, tasks, desc=...) -> list`` can be passed instead.
 Each worker process compiles (or loads from the numba disk cache) the
 simulation kernels once, a fraction of a second to a few seconds.
+
+Ctrl-C is the caller's: a ``map`` interrupted by ``KeyboardInterrupt`` (or failing
+with any error) cancels what has not run and ends the tasks that are running, at
+once, before it re-raises.  Local worker processes ignore SIGINT, so a Ctrl-C sent
+to the whole process group (what a terminal does) or to the parent alone ends the
+same way: the parent terminates them.
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import logging
 import multiprocessing
 import os
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Protocol
 
@@ -52,12 +63,52 @@ class SerialExecutor:
         return out
 
 
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold a Ctrl-C back until the block is done, then deliver it to the handler that was there.
+
+    Forking workers, submitting to them and ending them must not be cut in two by a
+    ``KeyboardInterrupt`` (a worker forked but not yet recorded would outlive the parent); a
+    worker forked meanwhile inherits the holding handler until its initializer ignores SIGINT.
+    Only the main thread has signal handlers: elsewhere this does nothing.
+    """
+    old = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or old is None:
+        yield
+        return
+    caught: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))  # runs a pending Ctrl-C first
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if caught:
+            signal.raise_signal(signal.SIGINT)
+
+
+def _worker_init() -> None:
+    """A local worker ignores SIGINT: the parent handles Ctrl-C and terminates its workers."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _end(pool: ProcessPoolExecutor) -> None:
+    """End ``pool`` now: cancel the tasks not started and terminate the workers running the others."""
+    with _sigint_deferred():
+        processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
+        for proc in processes:
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            proc.join(timeout=5.0)
+
+
 class ProcessExecutor:
     """Run tasks in ``workers`` local processes (default: all cores).
 
     Uses the ``fork`` start method where available, so workers inherit the
     already-imported package.  The pool is created per ``map`` call, or kept
-    open inside a ``with`` block.
+    open inside a ``with`` block.  Workers ignore SIGINT; an interrupted or
+    failed ``map`` terminates them (a kept pool too) before it re-raises.
     """
 
     def __init__(self, workers: int | None = None, progress: bool = True) -> None:
@@ -71,7 +122,7 @@ class ProcessExecutor:
     def _new_pool(self) -> ProcessPoolExecutor:
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("fork" if "fork" in methods else None)
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_init)
 
     def __enter__(self) -> ProcessExecutor:
         self._pool = self._new_pool()
@@ -85,18 +136,24 @@ class ProcessExecutor:
     def map(self, fn, tasks, desc=""):
         if self.workers == 1 or len(tasks) <= 1:
             return SerialExecutor(self.progress).map(fn, tasks, desc)
-        pool = self._pool or self._new_pool()
+        kept, pool = self._pool is not None, None
         try:
-            futures = {pool.submit(fn, task): k for k, task in enumerate(tasks)}
+            with _sigint_deferred():  # the first submit forks the workers; a Ctrl-C lands after the block
+                pool = self._pool or self._new_pool()
+                futures = {pool.submit(fn, task): k for k, task in enumerate(tasks)}
             out: list[Any] = [None] * len(tasks)
             with _progress(len(tasks), desc, self.progress) as bar:
                 for fut in as_completed(futures):
                     out[futures[fut]] = fut.result()
                     bar.update()
-            return out
-        finally:
-            if self._pool is None:
+            if not kept:
                 pool.shutdown()
+        except BaseException:
+            if pool is not None:
+                _end(pool)
+            self._pool = None
+            raise
+        return out
 
 
 class DaskExecutor:
@@ -105,6 +162,11 @@ class DaskExecutor:
     Args:
         client: a ``distributed.Client``, or a scheduler address string; ``None``
             starts a ``LocalCluster`` with ``workers`` single-threaded worker processes.
+
+    An interrupted or failed ``map`` cancels its tasks (a task already running on a worker
+    runs to its end); after a ``KeyboardInterrupt``, ``close`` gives the workers of a local
+    cluster this executor started a quarter of a second before their nannies kill them,
+    instead of the seconds a task inside a compiled call would hold up each one.
     """
 
     def __init__(self, client: Any = None, workers: int | None = None, progress: bool = True) -> None:
@@ -121,6 +183,7 @@ class DaskExecutor:
             client = distributed.Client(client)
         self.client = client
         self.progress = progress
+        self._interrupted = False
 
     def map(self, fn, tasks, desc=""):
         import distributed
@@ -128,15 +191,30 @@ class DaskExecutor:
         futures = self.client.map(fn, list(tasks), pure=False)
         index = {f.key: k for k, f in enumerate(futures)}
         out: list[Any] = [None] * len(tasks)
-        with _progress(len(tasks), desc, self.progress) as bar:
-            for fut in distributed.as_completed(futures):
-                out[index[fut.key]] = fut.result()
-                bar.update()
+        try:
+            with _progress(len(tasks), desc, self.progress) as bar:
+                for fut in distributed.as_completed(futures):
+                    out[index[fut.key]] = fut.result()
+                    bar.update()
+        except BaseException as err:
+            self._interrupted = isinstance(err, KeyboardInterrupt)
+            with _sigint_deferred(), contextlib.suppress(Exception):
+                self.client.cancel(futures, force=True)
+            raise
         return out
 
     def close(self) -> None:
         """Close the client and any local cluster this executor started."""
         if self._own is not None:
+            if self._interrupted:  # the nannies' "still alive, killing" warnings are expected here
+                nannies = list(self._own.workers.values())
+                quiet = logging.getLogger("distributed.nanny")
+                level = quiet.level
+                quiet.setLevel(logging.ERROR)
+                try:
+                    self._own.sync(lambda: asyncio.gather(*(n.close(timeout=0.3) for n in nannies)))
+                finally:
+                    quiet.setLevel(level)
             self.client.close()
             self._own.close()
             self._own = None
