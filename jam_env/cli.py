@@ -92,25 +92,42 @@ def _reproduce_args(parser: argparse.ArgumentParser) -> Runner:
 
 
 def _reproduce_run(args: argparse.Namespace) -> int:
+    """Every failure is one ``error:`` line (exit 1 or 2); Ctrl-C exits 130 with one line."""
     require("paper", "python -m jam_env reproduce")
-    from .paper.analysis.executors import make_executor
-    from .paper.reproduce import print_report, reproduce
+    try:
+        from .paper.analysis.executors import make_executor
+        from .paper.reproduce import RESULTS, OutputError, check_outputs, print_report, reproduce
 
-    if args.scheduler and args.executor not in ("dask", "ray"):
-        raise SystemExit("error: --scheduler/--address needs --executor dask or ray")
-    try:
-        executor = make_executor(args.executor, workers=args.workers, address=args.scheduler)
-    except (ImportError, ValueError, OSError) as err:
-        raise SystemExit(f"error: --executor {args.executor}: {err}") from None
-    try:
-        doc = reproduce(args.out, quick=args.quick, executor=executor, figures=not args.no_figures)
-    finally:
-        close = getattr(executor, "close", None)
-        if close:
-            close()
+        if args.scheduler and args.executor not in ("dask", "ray"):
+            raise SystemExit("error: --scheduler/--address needs --executor dask or ray")
+        try:
+            check_outputs(args.out, figures=not args.no_figures)
+        except OutputError as err:
+            raise SystemExit(f"error: --out {args.out}: {err}") from None
+        try:
+            executor = make_executor(args.executor, workers=args.workers, address=args.scheduler)
+        except (ImportError, ValueError, OSError) as err:
+            raise SystemExit(f"error: --executor {args.executor}: {_one_line(err)}") from None
+        try:
+            doc = reproduce(args.out, quick=args.quick, executor=executor, figures=not args.no_figures)
+        except Exception as err:
+            raise SystemExit(f"error: reproduce: {type(err).__name__}: {_one_line(err)}") from None
+        finally:
+            close = getattr(executor, "close", None)
+            if close:
+                close()
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
     print_report(doc)
-    print(f"results: {args.out / 'results.json'}")
+    print(f"results: {args.out / RESULTS}")
     return 0
+
+
+def _one_line(err: BaseException) -> str:
+    """The last non-empty line of an error's message (where a remote traceback ends)."""
+    lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+    return lines[-1] if lines else type(err).__name__
 
 
 # ----------------------------------------------------------------------- demo

@@ -13,18 +13,23 @@ of ``jam_env.paper.figures``; run budgets, the simulation tasks and the ``Figure
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import json
 import math
 import os
 import sys
+import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._extras import require
+from .._files import write_atomic
 from ..engine import DragParams
 
 try:
@@ -46,9 +51,10 @@ except ImportError:
     raise
 
 __all__ = [
-    "CLAIMS", "FIG3A_SETS", "FIGURES", "FULL", "QUICK", "AvalancheSizes", "Budget", "Figure", "Findings", "LoadStep",
-    "MeanForce", "Period", "PowerSpectrum", "Sawtooth", "SoftGrains", "analyse", "build_tasks", "format_table",
-    "print_report", "reproduce", "run_task", "save_figures",
+    "CLAIMS", "FIG3A_SETS", "FIGURES", "FULL", "QUICK", "RESULTS", "AvalancheSizes", "Budget", "Figure", "Findings",
+    "LoadStep", "MeanForce", "OutputError", "Period", "PowerSpectrum", "Sawtooth", "SoftGrains", "analyse",
+    "build_tasks", "check_outputs", "format_table", "output_names", "print_report", "reproduce", "run_task",
+    "save_figures",
 ]
 
 #: The claims of docs/model.md, "What the paper reports": paper value and tolerance, in figure order
@@ -114,8 +120,62 @@ def analyse(budget: Budget, tasks: list[dict[str, Any]], results: list[dict[str,
     return found
 
 
+# ------------------------------------------------------------------- output
+RESULTS = "results.json"
+
+
+class OutputError(OSError):
+    """An output of a reproduction could not be written (found before any work starts)."""
+
+
+def output_names(figures: bool = True) -> list[str]:
+    """The files a reproduction writes into its directory."""
+    return [RESULTS, *(f.png for f in FIGURES if figures and f.png)]
+
+
+def check_outputs(outdir: str | os.PathLike, figures: bool = True) -> None:
+    """Raise ``OutputError`` if a reproduction could not write its outputs into ``outdir``.
+
+    Writes nothing that stays: a missing ``outdir`` is not created (its nearest existing parent
+    must let a directory be made in it); an existing one must let a file be made in it, and none
+    of ``output_names`` may be there as anything but a file.
+    """
+    outdir = Path(outdir)
+    existing = next(p for p in (outdir, *outdir.parents) if p.exists())
+    if not existing.is_dir():
+        raise OutputError(f"{existing} exists and is not a directory")
+    if existing == outdir:
+        for name in output_names(figures):
+            if (outdir / name).exists() and not (outdir / name).is_file():
+                raise OutputError(f"{outdir / name} exists and is not a file")
+    try:  # the operation a run will do there, undone at once
+        if existing == outdir:
+            fd, probe = tempfile.mkstemp(dir=outdir, prefix=".write-check-")
+            os.close(fd)
+            os.unlink(probe)
+        else:
+            os.rmdir(tempfile.mkdtemp(dir=existing, prefix=".write-check-"))
+    except OSError as err:
+        raise OutputError(f"cannot write in {existing} ({err.strerror or err})") from None
+
+
+@contextlib.contextmanager
+def _made_dirs_removed_on_failure(outdir: Path) -> Iterator[None]:
+    """If the block fails, remove ``outdir`` and the parents it made, deepest first, while they are empty."""
+    made = [p for p in (outdir, *outdir.parents) if not p.exists()]
+    try:
+        yield
+    except BaseException:
+        for path in made:
+            try:
+                path.rmdir()
+            except OSError:
+                break
+        raise
+
+
 def save_figures(found: Findings, outdir: Path) -> list[Path]:
-    """One PNG per figure of the paper, in its axes (Agg backend)."""
+    """One PNG per figure of the paper, in its axes (Agg backend), each written atomically."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -125,11 +185,12 @@ def save_figures(found: Findings, outdir: Path) -> list[Path]:
     for figure in FIGURES:
         if figure.png:
             fig = figure.plot(found, plt)
-            path = outdir / figure.png
             fig.tight_layout()
-            fig.savefig(path, dpi=110)
+            png = io.BytesIO()
+            fig.savefig(png, format="png", dpi=110)
             plt.close(fig)
-            paths.append(path)
+            write_atomic(outdir / figure.png, png.getvalue())
+            paths.append(outdir / figure.png)
     return paths
 
 
@@ -179,25 +240,30 @@ def _jsonable(x: Any) -> Any:
 def reproduce(outdir: str | os.PathLike = "runs/reproduce", quick: bool = False,
               executor: ex.Executor | None = None, workers: int | None = None,
               progress: bool = True, figures: bool = True) -> dict[str, Any]:
-    """Run every experiment, write ``results.json`` (and PNGs), return the results dict."""
+    """Run every experiment, write ``results.json`` (and PNGs), return the results dict.
+
+    ``check_outputs`` runs first, so an output that cannot be written fails before any work.
+    ``outdir`` (and missing parents) is made only when the first file is written, every file
+    atomically; a run that fails or is interrupted before it wrote one leaves no directory.
+    """
     budget = QUICK if quick else FULL
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    executor = executor or ex.ProcessExecutor(workers, progress=progress)
-    t0 = time.perf_counter()
-    tasks = build_tasks(budget)
-    results = executor.map(run_task, tasks, desc=f"simulations ({budget.name})")
-    t_sim = time.perf_counter() - t0
-    found = analyse(budget, tasks, results, executor)
-    entries = found.entries
-    rows = [_claim_row(c, entries[c["key"]], quick) for c in CLAIMS if c["key"] in entries]
-    paths = save_figures(found, outdir) if figures else []
-    elapsed = time.perf_counter() - t0
-    doc = {"mode": budget.name, "budget": dataclasses.asdict(budget), "claims": rows,
-           "elapsed_seconds": elapsed, "simulation_seconds": t_sim,
-           "figures": [p.name for p in paths], **entries}
-    with open(outdir / "results.json", "w") as fh:
-        json.dump(_jsonable(doc), fh, indent=1)
+    check_outputs(outdir, figures)
+    with _made_dirs_removed_on_failure(outdir):
+        executor = executor or ex.ProcessExecutor(workers, progress=progress)
+        t0 = time.perf_counter()
+        tasks = build_tasks(budget)
+        results = executor.map(run_task, tasks, desc=f"simulations ({budget.name})")
+        t_sim = time.perf_counter() - t0
+        found = analyse(budget, tasks, results, executor)
+        entries = found.entries
+        rows = [_claim_row(c, entries[c["key"]], quick) for c in CLAIMS if c["key"] in entries]
+        paths = save_figures(found, outdir) if figures else []
+        elapsed = time.perf_counter() - t0
+        doc = {"mode": budget.name, "budget": dataclasses.asdict(budget), "claims": rows,
+               "elapsed_seconds": elapsed, "simulation_seconds": t_sim,
+               "figures": [p.name for p in paths], **entries}
+        write_atomic(outdir / RESULTS, json.dumps(_jsonable(doc), indent=1).encode())
     return doc
 
 
