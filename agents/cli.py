@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import jam_env
+from jam_env._files import write_atomic
 from jam_env.cli import output_dir_problem
 
 from .envs import task_config
@@ -69,18 +68,8 @@ SETTINGS_FILE = "settings.json"
 
 
 def write_json_atomic(path: Path, data: Any, indent: int | None = None) -> None:
-    """Write to a temporary file in the same directory, then rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=indent)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``data`` as JSON to a temporary file in the same directory, then rename it over ``path``."""
+    write_atomic(Path(path), json.dumps(data, indent=indent).encode())
 
 
 def claim_results_dir(out: Path, settings: dict[str, Any], keys: Sequence[str], what: str,

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import jam_env
 
+from .aggregate import stratified_mean_ci
 from .cli import check_out_dir, check_positive, task_env_kwargs
 from .evaluate import EVAL_SEED, evaluate, has_prior, markdown_table, oracle_settings, plot_traces, tune_baselines
 from .figures import plot_constant_returns, plot_first_decisions, plot_settled_K
@@ -80,8 +81,11 @@ def verdict(results: dict) -> list[str]:
         for name in ("best constant", "threshold rule"):
             ra, rb = c[learner]["returns"], c[name]["returns"]
             subject = "PPO's" if learner == "PPO" else f"The {learner}'s"
-            if len(ra["values"]) != len(rb["values"]):
-                subject += f" (on its {len(ra['values'])} episodes)"
+            n = len(ra["values"])
+            if n != len(rb["values"]):  # the planner plays fewer episodes: compare on the same ones
+                subject += f" (on its {n} episodes)"
+                m, lo, hi = stratified_mean_ci(rb["values"][:n], results["strata"][:n])
+                rb = {"mean": m, "ci95": [lo, hi]}
             line = f"{subject} return, {ra['mean']:.1f}, is {_compare(ra, rb)} the {name}'s, {rb['mean']:.1f} " \
                    f"({_intervals(ra, rb)})"
             if "clairvoyant constant" not in c:

@@ -36,9 +36,9 @@ import numpy as np
 import jam_env
 
 from .aggregate import gain_share, iqm, stratified_bootstrap_ci
-from .baselines import TRAIN_SEED, run_episodes, sweep_constant, tune_threshold_rule
+from .baselines import run_episodes
 from .cli import check_out_dir, check_positive, claim_results_dir, task_env_kwargs, write_json_atomic
-from .evaluate import EVAL_SEED, evaluate, summarise
+from .evaluate import EVAL_SEED, evaluate, evaluation_media, oracle_settings, summarise, tune_baselines
 from .models import PolicyController
 from .train_ppo import train
 
@@ -69,8 +69,8 @@ def _finished(seed_dir: Path, timesteps: int) -> bool:
 
 def _train_one(job: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
-    result = train(out=job["out"], timesteps=job["timesteps"], seed=job["seed"], control=job["control"],
-                   env_kwargs=job["env_kwargs"], resume=True, progress=False)
+    result = train(out=job["out"], timesteps=job["timesteps"], seed=job["seed"], task=job["task"],
+                   control=job["control"], env_kwargs=job["env_kwargs"], resume=True, progress=False)
     return {"seed": job["seed"], "seconds": time.perf_counter() - t0, "steps_per_second": result["steps_per_second"]}
 
 
@@ -90,7 +90,7 @@ def study_control(out: Path, control: str, settings: dict[str, Any], seeds: Sequ
     """Train, evaluate and aggregate one control mode."""
     kwargs = {**settings["env_kwargs"], "control": control}
     jobs = [{"out": str(out / f"ppo_{control}_seed{s}"), "timesteps": settings["timesteps"], "seed": s,
-             "control": control, "env_kwargs": settings["env_kwargs"]} for s in seeds]
+             "task": settings["task"], "control": control, "env_kwargs": settings["env_kwargs"]} for s in seeds]
     todo = [j for j in jobs if not _finished(Path(j["out"]), settings["timesteps"])]
     log(f"== {control}: {len(jobs) - len(todo)} of {len(jobs)} seeds already trained; training {len(todo)} "
         f"({settings['timesteps']} steps each, {workers} at a time)")
@@ -104,19 +104,21 @@ def study_control(out: Path, control: str, settings: dict[str, Any], seeds: Sequ
                 log(f"   seed {done['seed']}: {done['seconds']:.0f} s ({done['steps_per_second']:.0f} steps/s)")
     train_seconds = time.perf_counter() - t0
     n_ep = settings["episodes"]
-    baselines = _cached(out / f"baselines_{control}.json", lambda: {
-        "constant": sweep_constant(n_episodes=settings["tune_episodes"], seed=TRAIN_SEED, **kwargs),
-        "rule": tune_threshold_rule(n_episodes=settings["tune_episodes"], seed=TRAIN_SEED, **kwargs)})
-    oracle = {"horizon": settings["oracle_horizon"]} if settings["oracle_horizon"] > 0 else None
+    baselines = _cached(out / f"baselines_{control}.json", lambda: tune_baselines(
+        kwargs, tune_episodes=settings["tune_episodes"]))
+    oracle, oracle_episodes = oracle_settings(kwargs, settings["oracle_horizon"], n_ep)
     log(f"== {control}: baselines and oracle on {n_ep} held-out episodes")
     reference = _cached(out / f"reference_{control}.json", lambda: evaluate(
         model_dir=None, control=control, env_kwargs=settings["env_kwargs"], n_episodes=n_ep, seed=EVAL_SEED,
-        baselines=baselines, oracle=oracle, verbose=False))
+        baselines=baselines, oracle=oracle, oracle_episodes=oracle_episodes, workspace_use=True, verbose=False))
+    if not isinstance(reference, dict) or not isinstance(reference.get("controllers"), dict):
+        raise StudyDirError(f"{out / f'reference_{control}.json'} does not hold an evaluation; delete it to recompute")
+    media, strata = evaluation_media(kwargs, n_ep)
     per_seed = []
     for job in jobs:
         ppo = PolicyController(job["out"], env_kwargs=kwargs)
-        st = run_episodes(ppo, n_episodes=n_ep, seed=EVAL_SEED, **kwargs)
-        per_seed.append({"seed": job["seed"], **summarise(st)})
+        st = run_episodes(ppo, n_episodes=n_ep, seed=EVAL_SEED, media=media, num_envs=min(32, n_ep), **kwargs)
+        per_seed.append({"seed": job["seed"], **summarise(st, strata)})
         log(f"   PPO seed {job['seed']}: held-out return {st.returns.mean():.1f}")
     seed_returns = np.array([r["returns"]["mean"] for r in per_seed])
     point, lo, hi = stratified_bootstrap_ci({control: seed_returns}, iqm)
@@ -124,12 +126,13 @@ def study_control(out: Path, control: str, settings: dict[str, Any], seeds: Sequ
                               "ppo_return_iqm": {"point": point, "ci95": [lo, hi]},
                               "seconds": {"train": train_seconds}}
     ctrl = reference["controllers"]
-    if "oracle" in ctrl:
+    bound = reference.get("shares", {}).get("bound")
+    if bound is not None:
         share = gain_share(seed_returns, ctrl["best constant"]["returns"]["values"],
-                           ctrl["oracle"]["returns"]["values"], learned_statistic=iqm)
-        result["ppo_share_of_oracle_gain"] = {"point": share[0], "ci95": [share[1], share[2]]}
+                           ctrl[bound]["returns"]["values"], learned_statistic=iqm)
+        result["ppo_share_of_gap"] = {"bound": bound, "point": share[0], "ci95": [share[1], share[2]]}
     for metric in ("work_per_distance", "spanning_per_distance", "slip_per_spanning", "relative_advance",
-                   "stop_travel"):
+                   "stop_travel", "cylinder_range", "terminated"):
         values = np.array([r[metric]["mean"] for r in per_seed if r[metric]["mean"] is not None])
         if values.size:
             p, a, b = stratified_bootstrap_ci({control: values}, iqm)
@@ -141,44 +144,51 @@ def _num(x: Any, spec: str) -> str:
     return "-" if x is None or not np.isfinite(x) else f"{x:{spec}}"
 
 
+def _ci(m: dict[str, Any], spec: str) -> str:
+    return f"{_num(m['mean'], spec)} [{_num(m['ci95'][0], spec)}, {_num(m['ci95'][1], spec)}]"
+
+
 def markdown(report: dict[str, Any]) -> str:
-    lines = [f"Study: {report['settings']['task']}, {len(report['seeds'])} PPO seeds x "
-             f"{report['settings']['timesteps']} steps, {report['settings']['episodes']} held-out episodes "
-             f"(seeds {EVAL_SEED}...), {report['wall_seconds'] / 60:.1f} min", ""]
+    st = report["settings"]
+    lines = [f"Study: {st['task']}, {len(report['seeds'])} PPO seeds x {st['timesteps']} steps, {st['episodes']} "
+             f"held-out episodes (seeds {EVAL_SEED}...), {report['wall_seconds'] / 60:.1f} min", ""]
     for control, r in report["controls"].items():
         ctrl = r["reference"]["controllers"]
         lines += [f"### control = `{control}`", "",
-                  "| controller | return | work per distance | spanning per km | slip per spanning | "
-                  "relative advance | stop travel |", "|---|---|---|---|---|---|---|"]
+                  "| controller | return (95% CI) | work per distance | spanning per km | slip per spanning | "
+                  "relative advance | cylinder range | terminated |", "|---|---|---|---|---|---|---|---|"]
         iq = r["ppo_return_iqm"]
-        wpd = r.get("ppo_work_per_distance_iqm", {})
-        spk = r.get("ppo_spanning_per_distance_iqm", {})
-        sps = r.get("ppo_slip_per_spanning_iqm", {})
-        rel = r.get("ppo_relative_advance_iqm", {})
-        trv = r.get("ppo_stop_travel_iqm", {})
+        get = {m: r.get(f"ppo_{m}_iqm", {}).get("point") for m in (
+            "work_per_distance", "spanning_per_distance", "slip_per_spanning", "relative_advance", "cylinder_range",
+            "terminated")}
         lines.append(f"| PPO (IQM of {len(r['per_seed'])} seeds) | {iq['point']:.1f} [{iq['ci95'][0]:.1f}, "
-                     f"{iq['ci95'][1]:.1f}] | {_num(wpd.get('point'), '.4f')} | {_num(spk.get('point'), '.1f')} | "
-                     f"{_num(sps.get('point'), '.2f')} | {_num(rel.get('point'), '.0f')} | "
-                     f"{_num(trv.get('point'), '.0f')} |")
-        for name in ("best constant", "threshold rule", "oracle", "random"):
-            if name not in ctrl:
-                continue
-            c = ctrl[name]
-            lines.append(f"| {name} | {c['returns']['mean']:.1f} [{c['returns']['ci95'][0]:.1f}, "
-                         f"{c['returns']['ci95'][1]:.1f}] | {_num(c['work_per_distance']['mean'], '.4f')} | "
-                         f"{_num(c['spanning_per_distance']['mean'], '.1f')} | "
+                     f"{iq['ci95'][1]:.1f}] | {_num(get['work_per_distance'], '.4f')} | "
+                     f"{_num(get['spanning_per_distance'], '.0f')} | {_num(get['slip_per_spanning'], '.2f')} | "
+                     f"{_num(get['relative_advance'], '.0f')} | {_num(get['cylinder_range'], '.1f')} | "
+                     f"{_num(get['terminated'], '.3f')} |")
+        for name, c in ctrl.items():
+            label = name if c["episodes"] == st["episodes"] else f"{name} ({c['episodes']} episodes)"
+            lines.append(f"| {label} | {_ci(c['returns'], '.1f')} | {_num(c['work_per_distance']['mean'], '.4f')} | "
+                         f"{_num(c['spanning_per_distance']['mean'], '.0f')} | "
                          f"{_num(c['slip_per_spanning']['mean'], '.2f')} | "
-                         f"{_num(c['relative_advance']['mean'], '.0f')} | {_num(c['stop_travel']['mean'], '.0f')} |")
-        lines += ["", "Per seed (held-out mean return, work per distance): " + ", ".join(
-            f"seed {s['seed']}: {s['returns']['mean']:.1f} / {_num(s['work_per_distance']['mean'], '.4f')}"
-            for s in r["per_seed"])]
-        share = r.get("ppo_share_of_oracle_gain")
+                         f"{_num(c['relative_advance']['mean'], '.0f')} | "
+                         f"{_num(c['cylinder_range']['mean'], '.1f')} | {_num(c['terminated']['mean'], '.3f')} |")
+        lines += ["", "Per seed (held-out mean return): " + ", ".join(
+            f"seed {s['seed']}: {s['returns']['mean']:.1f}" for s in r["per_seed"]) + "."]
+        share = r.get("ppo_share_of_gap")
         if share is not None:
+            what = ("the gap between the best constant and the clairvoyant constant" if share["bound"]
+                    == "clairvoyant constant" else "the oracle's gain over the best constant")
             if np.isfinite(share["point"]):
-                lines.append(f"PPO's share of the oracle's gain over the best constant (IQM over seeds): "
-                             f"{share['point']:.2f} [{_num(share['ci95'][0], '.2f')}, {_num(share['ci95'][1], '.2f')}]")
+                lines.append(f"PPO's share of {what} (IQM over seeds, bootstrap 95%): {share['point']:.2f} "
+                             f"[{_num(share['ci95'][0], '.2f')}, {_num(share['ci95'][1], '.2f')}].")
             else:
-                lines.append("PPO's share of the oracle's gain: undefined (the oracle does not beat the constant)")
+                lines.append(f"PPO's share of {what}: undefined (the bound does not beat the best constant).")
+        for name, sh in r["reference"].get("shares", {}).items():
+            if name != "bound" and sh["point"] is not None:
+                lines.append(f"The {name}'s share of the same (paired by episode, on its {sh['episodes']} "
+                             f"episodes): {sh['point']:.2f} [{_num(sh['ci95'][0], '.2f')}, "
+                             f"{_num(sh['ci95'][1], '.2f')}].")
         lines.append("")
     return "\n".join(lines)
 
@@ -194,7 +204,8 @@ def plot_study(report: dict[str, Any], out: Path) -> None:
         fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
         for ax, metric, label in ((axes[0], "returns", "held-out episode return"),
                                   (axes[1], "work_per_distance", "excess drag work per relative distance")):
-            names = [n for n in ("best constant", "threshold rule", "oracle") if n in ctrl]
+            names = [n for n in ("best constant", "threshold rule", "probe-then-commit rule", "clairvoyant constant",
+                                 "oracle") if n in ctrl]
             for i, name in enumerate(names):
                 m = ctrl[name][metric]
                 ax.errorbar([m["mean"]], [i], xerr=[[m["mean"] - m["ci95"][0]], [m["ci95"][1] - m["mean"]]],
@@ -217,16 +228,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--control", nargs="+", default=["stiffness"], choices=jam_env.CONTROLS)
     parser.add_argument("--seeds", type=int, default=5, help="PPO training seeds per control (0, 1, ...)")
     parser.add_argument("--timesteps", type=int, default=1_000_000, help="PPO steps per seed")
-    parser.add_argument("--episodes", type=int, default=32, help="held-out evaluation episodes")
-    parser.add_argument("--tune-episodes", type=int, default=8, help="training-seed episodes per baseline candidate")
-    parser.add_argument("--oracle-horizon", type=int, default=2, help="planner horizon in decisions (0: no oracle)")
+    parser.add_argument("--episodes", type=int, default=64, help="held-out evaluation episodes (4 per held-out medium)")
+    parser.add_argument("--tune-episodes", type=int, default=4, help="training-seed episodes per baseline candidate")
+    parser.add_argument("--oracle-horizon", type=int, default=None,
+                        help="planner horizon in decisions (0: no oracle; default: the task's: 10 with a prior, "
+                             "else 2)")
     parser.add_argument("--workers", type=int, default=2, help="parallel training processes")
     parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
     check_positive(parser, args, ("seeds", "timesteps", "episodes", "tune_episodes"))
     if not 1 <= args.workers <= (os.cpu_count() or 1):
         parser.error(f"--workers must be in [1, {os.cpu_count() or 1}]; got {args.workers}")
-    if args.oracle_horizon < 0:
+    if args.oracle_horizon is not None and args.oracle_horizon < 0:
         parser.error(f"--oracle-horizon must be >= 0; got {args.oracle_horizon}")
     out = check_out_dir(parser, args.out)
     env_kwargs = task_env_kwargs(parser, args.task, args.env_kwarg, args.control)

@@ -1,9 +1,10 @@
-"""The task variants measured to choose ``JamDrag-v0``'s semantics, side by side.
+"""The task variants measured to choose the tasks' semantics, side by side.
 
-Each variant is a set of env keyword arguments (the registered ids are two of
-them).  For each, the best constant and the threshold rule are tuned on training
-seeds, then they, the oracle planner and a random policy play the same held-out
-episodes.  The table shows what each controller really changes: the relative
+Each variant is a set of env keyword arguments (the registered ids are three of
+them).  For each, the baselines are tuned on training seeds (``evaluate.tune_baselines``:
+with a medium prior also the constant table, the clairvoyant constant and the probe rule),
+then they, the oracle planner and a random policy play the same held-out episodes.
+The table shows what each controller really changes: the relative
 advance, the drag work per relative distance, spanning avalanches per 1000 cells
 and their slip, and the stop's travel.
 
@@ -21,10 +22,9 @@ from typing import Any
 
 import jam_env
 
-from .baselines import TRAIN_SEED, sweep_constant, tune_threshold_rule
 from .cli import check_out_dir
 from .envs import task_config
-from .evaluate import EVAL_SEED, evaluate, markdown_table
+from .evaluate import EVAL_SEED, evaluate, markdown_table, tune_baselines
 
 #: name -> (env keyword arguments, what the variant tests)
 VARIANTS: dict[str, tuple[dict[str, Any], str]] = {
@@ -32,9 +32,13 @@ VARIANTS: dict[str, tuple[dict[str, Any], str]] = {
                            "v0: free stop, progress = medium advance, time-averaged force"),
     "free stop, per distance": ({"stop_stroke": None},
                                 "free stop, progress = relative advance, drag work per distance"),
-    "JamDrag-v0": (jam_env.TASK_IDS["JamDrag-v0"], "stop within a 50-cell stroke, everything per distance"),
+    "JamDragStroke-v0": (jam_env.TASK_IDS["JamDragStroke-v0"],
+                         "stop within a 50-cell stroke, everything per distance"),
     "stiff stop range": ({"K_range": (10.0, 1e5)},
-                         "as JamDrag-v0 with K up to 20 k_t: stiff enough to stop spanning avalanches"),
+                         "as JamDragStroke-v0 with K up to 20 k_t: stiff enough to stop spanning avalanches"),
+    "JamDrag-v0": (jam_env.TASK_IDS["JamDrag-v0"],
+                   "a hidden medium per episode (k0 over two decades), an impedance holder in a 12-cell workspace, "
+                   "slips weighted 1e4, sensor noise"),
 }
 
 
@@ -63,8 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         kwargs = {**env_kwargs, "control": args.control}
         task_config(kwargs)
         print(f"== {name}: {what}", flush=True)
-        baselines = {"constant": sweep_constant(n_episodes=args.tune_episodes, seed=TRAIN_SEED, **kwargs),
-                     "rule": tune_threshold_rule(n_episodes=args.tune_episodes, seed=TRAIN_SEED, **kwargs)}
+        baselines = tune_baselines(kwargs, tune_episodes=args.tune_episodes)
         oracle = {"horizon": args.oracle_horizon} if args.oracle_horizon > 0 else None
         results = evaluate(model_dir=None, control=args.control, env_kwargs=env_kwargs, n_episodes=args.episodes,
                            seed=EVAL_SEED, baselines=baselines, oracle=oracle)

@@ -37,11 +37,11 @@ from _busy import busy_process  # noqa: E402
 
 CASES = {
     "import": "",
-    "make": ("env = gym.make('JamDrag-v0'); env.reset(seed=0); "
+    "make": ("env = gym.make(TASK); env.reset(seed=0); "
              "env.step(np.zeros(env.action_space.shape, np.float32))"),
-    "make_vec": ("env = gym.make_vec('JamDrag-v0', num_envs=256); env.reset(seed=0); "
+    "make_vec": ("env = gym.make_vec(TASK, num_envs=256); env.reset(seed=0); "
                  "env.step(np.zeros(env.action_space.shape, np.float32))"),
-    "make_vec+trial": ("env = gym.make_vec('JamDrag-v0', num_envs=256); env.reset(seed=0)\n"
+    "make_vec+trial": ("env = gym.make_vec(TASK, num_envs=256); env.reset(seed=0)\n"
                        "for _ in range(31): env.step(np.zeros(env.action_space.shape, np.float32))"),
     "simulate": "jam_env.simulate(jam_env.DragParams.paper(), 10**5)",
 }
@@ -62,9 +62,10 @@ print("RESULT " + json.dumps({{"import": w1 - w0, "total": w2 - w0, "cpu": c2 - 
 """
 
 
-def run_case(case: str, cache_dir: str) -> dict[str, float]:
+def run_case(case: str, cache_dir: str, task: str = "JamDrag-v0") -> dict[str, float]:
     env = {**os.environ, "JAM_ENV_CACHE_DIR": cache_dir}
-    out = subprocess.run([sys.executable, "-c", CHILD.format(body=CASES[case])], env=env, capture_output=True,
+    body = CASES[case].replace("TASK", repr(task))
+    out = subprocess.run([sys.executable, "-c", CHILD.format(body=body)], env=env, capture_output=True,
                          text=True, check=True)
     line = [s for s in out.stdout.splitlines() if s.startswith("RESULT ")][-1]
     return json.loads(line[len("RESULT "):])
@@ -83,6 +84,8 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=1, help="fresh processes per case and cache state")
     parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     parser.add_argument("--busy", action="store_true", help="beside a bounded busy process (one core spinning)")
+    parser.add_argument("--task", default="JamDrag-v0",
+                        help="registered task of the make and make_vec cases (JamDragStroke-v0: the previous default)")
     args = parser.parse_args(argv)
     one, five, _ = os.getloadavg()
     print(f"load average before: {one:.2f} (1 min), {five:.2f} (5 min); {os.cpu_count()} cores"
@@ -99,9 +102,9 @@ def main(argv=None) -> int:
             cold, after, warm = [], [], []
             for r in range(args.repeats):
                 cache = os.path.join(tmp, f"{case}-{r}")
-                cold.append(run_case(case, cache))  # empty cache: compiles
-                warm.append(run_case(case, cache))  # the same process again: loads
-                after.append(run_case(case, warmed[r]))  # compiles only what cache --warm missed
+                cold.append(run_case(case, cache, args.task))  # empty cache: compiles
+                warm.append(run_case(case, cache, args.task))  # the same process again: loads
+                after.append(run_case(case, warmed[r], args.task))  # compiles only what cache --warm missed
             med = {name: {k: statistics.median(x[k] for x in runs) for k in ("total", "cpu", "compiled")}
                    for name, runs in (("cold", cold), ("after", after), ("warm", warm))}
             print(f"| {case} | {med['cold']['total']:.2f} | {med['cold']['cpu']:.2f} | {med['after']['total']:.2f} "

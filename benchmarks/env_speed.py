@@ -185,6 +185,9 @@ def main(argv=None):
     parser.add_argument("--steps", type=int, default=20_000, help="single-env steps per measurement")
     parser.add_argument("--vector-steps", type=int, default=400, help="vector steps per measurement")
     parser.add_argument("--num-envs", type=int, default=256)
+    parser.add_argument("--task", default="JamDrag-v0", choices=sorted(jam_env.TASK_IDS),
+                        help="registered task whose single and native vector env are timed (JamDragStroke-v0 is the "
+                             "previous default, for comparisons with earlier releases)")
     parser.add_argument("--contention", action="store_true",
                         help="also compare the vector env's kernels idle and beside a busy process")
     parser.add_argument("--repeats", type=int, default=3, help="vector runs per kernel (the median is kept)")
@@ -192,23 +195,24 @@ def main(argv=None):
     parser.add_argument("--busy-seconds", type=float, default=90.0,
                         help="how long the busy process spins (it is stopped when the measurement ends)")
     args = parser.parse_args(argv)
+    task, kwargs = args.task, jam_env.TASK_IDS[args.task]
     for parallel in (True, False):  # compile the kernels before timing
-        jam_env.JamDragVectorEnv(2, parallel=parallel).reset(seed=0)
-    single_rate("JamDrag-v0", 100, neutral)
+        jam_env.JamDragVectorEnv(2, parallel=parallel, **kwargs).reset(seed=0)
+    single_rate(task, 100, neutral)
     print(f"{load()}; numba threading layer: {threading_layer()}")
 
     print(f"\nsingle env ({args.steps} steps), steps/s:")
     for name, policy in POLICIES:
         cart = single_rate("CartPole-v1", args.steps, policy)
-        jam = single_rate("JamDrag-v0", args.steps, policy)
-        print(f"  {name:<15} JamDrag-v0 {jam:>10,.0f}   CartPole-v1 {cart:>10,.0f}   ratio {jam / cart:5.2f}")
+        jam = single_rate(task, args.steps, policy)
+        print(f"  {name:<15} {task} {jam:>10,.0f}   CartPole-v1 {cart:>10,.0f}   ratio {jam / cart:5.2f}")
 
     n = args.num_envs
     print(f"vector env, {n} sub-envs ({args.vector_steps} steps), env steps/s:")
     for name, policy in POLICIES:
-        native = vector_rate(jam_env.JamDragVectorEnv(n, max_episode_steps=jam_env.MAX_EPISODE_STEPS),
+        native = vector_rate(jam_env.JamDragVectorEnv(n, max_episode_steps=jam_env.MAX_EPISODE_STEPS, **kwargs),
                              args.vector_steps, policy, warmup=20)
-        sync_env = gym.vector.SyncVectorEnv([lambda: gym.make("JamDrag-v0") for _ in range(n)])
+        sync_env = gym.vector.SyncVectorEnv([lambda: gym.make(task) for _ in range(n)])
         sync = vector_rate(sync_env, max(args.vector_steps // 10, 10), policy)
         print(f"  {name:<15} native {native:>12,.0f}   SyncVectorEnv {sync:>10,.0f}   ratio {native / sync:6.1f}")
     if args.contention:
