@@ -68,12 +68,28 @@ def K_grid(env_kwargs: dict[str, Any], per_decade: int = 8) -> list[float]:
 
 @dataclass
 class ConstantTable:
-    """Returns of constant holders: ``returns[m, k, e]`` for medium ``media[m]``, ``K[k]`` and episode ``e``."""
+    """Returns of constant holders: ``returns[m, k, e]`` for medium ``media[m]``, ``K[k]`` and episode ``e``;
+    ``terms[m, k, e, i]`` the episode's sum of the unweighted reward term ``i`` (``jam_env.REWARD_TERMS``), so
+    that the returns under any other weights follow without playing again (``with_weights``)."""
 
     media: list[float]
     k_t: list[float]
     K: list[float]
     returns: np.ndarray
+    terms: np.ndarray | None = None
+
+    def with_weights(self, weights: dict[str, float]) -> ConstantTable:
+        """The same table with the returns the reward ``weights`` (a full or partial ``reward_weights``
+        dict over the task's own) would have given: the reward is linear in its terms."""
+        if self.terms is None:
+            raise ValueError("this table keeps no reward terms")
+        unknown = set(weights) - set(jam_env.REWARD_TERMS)
+        if unknown:
+            raise ValueError(f"unknown reward terms {sorted(unknown)}")
+        w = np.array([weights.get(t, self.weights[i]) for i, t in enumerate(jam_env.REWARD_TERMS)])
+        return ConstantTable(self.media, self.k_t, self.K, self.terms @ w, self.terms, list(w))
+
+    weights: list[float] | None = None
 
     def mean(self) -> np.ndarray:
         """Mean return per (medium, K)."""
@@ -102,11 +118,14 @@ class ConstantTable:
     def to_dict(self) -> dict[str, Any]:
         return {"media": list(self.media), "k_t": list(self.k_t), "K": list(self.K),
                 "returns": self.returns.tolist(), "best_K": self.best_K().tolist(),
-                "best_single": list(self.best_single()), "clairvoyant_mean": self.clairvoyant_mean()}
+                "best_single": list(self.best_single()), "clairvoyant_mean": self.clairvoyant_mean(),
+                "terms": None if self.terms is None else self.terms.tolist(), "weights": self.weights}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ConstantTable:
-        return cls(media=list(d["media"]), k_t=list(d["k_t"]), K=list(d["K"]), returns=np.asarray(d["returns"]))
+        terms = d.get("terms")
+        return cls(media=list(d["media"]), k_t=list(d["k_t"]), K=list(d["K"]), returns=np.asarray(d["returns"]),
+                   terms=None if terms is None else np.asarray(terms), weights=d.get("weights"))
 
 
 def constant_table(env_kwargs: dict[str, Any], media: Sequence[float], K_values: Sequence[float], *,
@@ -115,39 +134,47 @@ def constant_table(env_kwargs: dict[str, Any], media: Sequence[float], K_values:
     """Play every ``K`` in every medium ``n_episodes`` times (episode ``e``: seed ``seed + e``, the same for
     every cell); one vector env per medium holds every (K, episode) pair."""
     actions = np.repeat(action_for_K(env_kwargs, np.asarray(K_values, dtype=float)), n_episodes)[:, None]
+    config = task_config(env_kwargs)
+    n_terms = len(jam_env.REWARD_TERMS)
     returns = np.zeros((len(media), len(K_values), n_episodes))
+    terms = np.zeros((len(media), len(K_values), n_episodes, n_terms))
     k_t = []
     n_cells = len(K_values) * n_episodes
     for m, k0 in enumerate(media):
-        got = []
+        got, got_terms = [], []
         for start in range(0, n_cells, max_envs):
             rows = actions[start:start + max_envs]
             seeds = [seed + (start + i) % n_episodes for i in range(len(rows))]
-            got.append(_play_constants(env_kwargs, rows, seeds, k0, max_episode_steps, progress_bar))
-        r = np.concatenate(got)
-        returns[m] = r.reshape(len(K_values), n_episodes)
-        k_t.append(k0 * task_config(env_kwargs).params.depth_sum)
+            r, t = _play_constants(env_kwargs, rows, seeds, k0, max_episode_steps, progress_bar)
+            got.append(r)
+            got_terms.append(t)
+        returns[m] = np.concatenate(got).reshape(len(K_values), n_episodes)
+        terms[m] = np.concatenate(got_terms).reshape(len(K_values), n_episodes, n_terms)
+        k_t.append(k0 * config.params.depth_sum)
     return ConstantTable(media=[float(k) for k in media], k_t=[float(x) for x in k_t], K=[float(k) for k in K_values],
-                         returns=returns)
+                         returns=returns, terms=terms, weights=list(config.reward_weights))
 
 
-def _play_constants(env_kwargs, actions, seeds, k0, max_episode_steps, progress_bar) -> np.ndarray:
-    """Returns of sub-env ``i`` holding ``actions[i]`` from seed ``seeds[i]`` in medium ``k0``."""
+def _play_constants(env_kwargs, actions, seeds, k0, max_episode_steps, progress_bar) -> tuple[np.ndarray, np.ndarray]:
+    """Returns and summed reward terms of sub-env ``i`` holding ``actions[i]`` from seed ``seeds[i]`` in
+    medium ``k0``."""
     n = len(actions)
     env = jam_env.JamDragVectorEnv(n, max_episode_steps=max_episode_steps, **env_kwargs)
     env.reset(seed=list(seeds), options={"medium": {"k0": float(k0)}} if "medium_prior" in env_kwargs else None)
     total = np.zeros(n)
+    terms = np.zeros((n, len(jam_env.REWARD_TERMS)))
     alive = np.ones(n, dtype=bool)
     for _ in range(max_episode_steps):
-        _, rewards, terminated, _, _ = env.step(actions)
+        _, rewards, terminated, _, info = env.step(actions)
         total += alive * rewards
+        terms += alive[:, None] * np.stack([info[f"reward_{t}"] for t in jam_env.REWARD_TERMS], axis=1)
         alive &= ~terminated
         if progress_bar is not None:
             progress_bar.update(n)
         if not alive.any():
             break
     env.close()
-    return total
+    return total, terms
 
 
 @dataclass
@@ -276,3 +303,78 @@ class WorkspaceController(Controller):
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "direction": self.direction, "factor": self.factor, "threshold": self.threshold,
                 "reach": self.reach}
+
+
+# ------------------------------------------------------------------ the task's choice, from the physics
+def weight_study(table: ConstantTable, slip_weights: Sequence[float]) -> list[dict[str, Any]]:
+    """For each slip weight: every medium's ``K*``, the best single constant, the clairvoyant constant's mean and
+    the gap between them (what knowing the medium is worth), from one table of reward terms."""
+    rows = []
+    for w in slip_weights:
+        t = table.with_weights({"slip": float(w)})
+        K_best, single = t.best_single()
+        clair = t.clairvoyant_mean()
+        K_star = t.best_K()
+        rows.append({"slip_weight": float(w), "K_star": K_star.tolist(), "best_single_K": K_best,
+                     "best_single": single, "clairvoyant": clair, "gap": clair - single,
+                     "gap_share": (clair - single) / abs(single), "K_star_spread": float(K_star.max() / K_star.min())})
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.media``: the measurement that fixed ``JamDrag-v0``'s reward and ``K_range``."""
+    import argparse
+    from pathlib import Path
+
+    from .cli import check_out_dir, parse_env_overrides, write_json_atomic
+
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.media",
+        description="Constant holders in media over the prior: each medium's best K, the best single constant and "
+                    "the clairvoyant gap, for several slip weights (the measurement behind JamDrag-v0's reward).")
+    parser.add_argument("--out", default="runs/media", help="output directory (table.json, weights.md, the figure)")
+    parser.add_argument("--media", type=int, default=9, help="media log-spaced over the prior (bin centres)")
+    parser.add_argument("--per-decade", type=int, default=4, help="constant K values per decade")
+    parser.add_argument("--K-range", type=float, nargs=2, default=(10.0, 1e5), metavar=("LOW", "HIGH"),
+                        help="the K range swept (wider than the task's, to see both sides of every optimum)")
+    parser.add_argument("--episodes", type=int, default=8, help="episodes per (medium, K), seeds 10^9 + i")
+    parser.add_argument("--slip-weights", type=float, nargs="+",
+                        default=[25, 100, 300, 1000, 3000, 1e4, 3e4, 1e5, 3e5])
+    parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                        help="overrides of JamDrag-v0's keyword arguments")
+    args = parser.parse_args(argv)
+    if args.media < 2 or args.per_decade < 1 or args.episodes < 1:
+        parser.error("--media must be at least 2, --per-decade and --episodes at least 1")
+    out = check_out_dir(parser, args.out)
+    kwargs = {**jam_env.TASK_IDS["JamDrag-v0"], "stop_stroke": None, "workspace": None,
+              "K_range": tuple(args.K_range), **parse_env_overrides(args.env_kwarg)}
+    try:
+        task_config(kwargs)
+    except ValueError as err:
+        parser.error(str(err))
+    media = media_grid(kwargs, args.media, 0.5)
+    table = constant_table(kwargs, media, K_grid(kwargs, args.per_decade), n_episodes=args.episodes, seed=10**9)
+    rows = weight_study(table, args.slip_weights)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "table.json", {"env_kwargs": {k: v for k, v in kwargs.items()}, "table": table.to_dict(),
+                                           "weights": rows}, indent=1)
+    lines = ["| slip weight | K* per medium (k0 from low to high) | best single K | best single | clairvoyant | gap "
+             "| gap / best single | K* spread |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        K_star = ", ".join(f"{k:.0f}" for k in r["K_star"])
+        lines.append(f"| {r['slip_weight']:g} | {K_star} | {r['best_single_K']:.0f} | {r['best_single']:.1f} | "
+                     f"{r['clairvoyant']:.1f} | {r['gap']:.1f} | {100 * r['gap_share']:.1f}% | "
+                     f"{r['K_star_spread']:.1f}x |")
+    text = "\n".join(lines) + "\n"
+    (out / "weights.md").write_text(text)
+    from .figures import plot_constant_returns
+
+    plot_constant_returns(table.with_weights({"slip": jam_env.TASK_IDS["JamDrag-v0"]["reward_weights"]["slip"]}),
+                          out / "constant_returns.png")
+    print(text)
+    print(f"media: {', '.join(f'{k:.3g}' for k in media)}; written to {Path(out)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
