@@ -29,6 +29,11 @@ def _missing(module: str) -> bool:
         return True
 
 
+def has_extra(extra: str) -> bool:
+    """Whether every module of ``extra`` can be imported (nothing is imported to find out)."""
+    return not any(_missing(m) for m in EXTRAS[extra])
+
+
 def require(extra: str, feature: str, modules: tuple[str, ...] | None = None) -> None:
     """Raise :class:`MissingExtraError` naming ``extra`` if any of its ``modules`` cannot be imported."""
     missing = [m for m in (modules or EXTRAS[extra]) if _missing(m)]

@@ -46,6 +46,12 @@ sync = gym.make_vec("JamDrag-v0", num_envs=2, vectorization_mode="sync",
                     wrappers=[gym.wrappers.RecordEpisodeStatistics])
 sync.reset(seed=0)
 sync.step(sync.action_space.sample())
+# Gymnasium's standard checker, warnings as errors: it makes the env in every advertised render mode.
+import warnings
+from gymnasium.utils.env_checker import check_env
+with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    check_env(gym.make("JamDrag-v0").unwrapped)
 try:
     import jam_env.paper.reproduce
     extra_message = None
@@ -55,7 +61,7 @@ print(json.dumps({
     "versions": {"numpy": np.__version__, "numba": numba.__version__, "gymnasium": gym.__version__},
     "jam_env": jam_env.__version__, "file": jam_env.__file__,
     "importable": {name: importlib.util.find_spec(name) is not None for name in OPTIONAL_NAMES},
-    "extra_message": extra_message,
+    "extra_message": extra_message, "render_modes": jam_env.JamDragEnv.metadata["render_modes"],
 }))
 """
 
@@ -113,6 +119,7 @@ def test_core_install_runs_the_env(wheel, tmp_path):
     python, out = fresh_venv(tmp_path, wheel)
     assert "site-packages" in out["file"]
     assert not any(out["importable"].values()), out["importable"]
+    assert out["render_modes"] == ["rgb_array", "ansi"]  # and check_env passed in both
     assert out["extra_message"].startswith(
         "jam_env.paper.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
     assert list((tmp_path / "kernel-cache").rglob("*.nbi"))

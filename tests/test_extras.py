@@ -10,9 +10,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
-OPTIONAL = ("scipy", "matplotlib", "powerlaw", "tqdm", "torch", "stable_baselines3", "yaml", "pandas")
+OPTIONAL = ("scipy", "matplotlib", "powerlaw", "tqdm", "torch", "stable_baselines3", "yaml", "pandas", "pygame")
 
 SCRIPT = """
 import sys
@@ -40,7 +42,7 @@ jam_env.Simulator(jam_env.DragParams(d=1, H=20), seed=1).advance(100, K=1.0, v=1
 def message(fn):
     try:
         fn()
-    except ImportError as err:
+    except (ImportError, gym.error.DependencyNotInstalled) as err:
         return str(err)
     raise AssertionError(f"{{fn}} did not fail")
 
@@ -48,7 +50,24 @@ import importlib
 print("reproduce:", message(lambda: importlib.import_module("jam_env.paper.reproduce")))
 print("analysis:", message(lambda: importlib.import_module("jam_env.paper.analysis")))
 print("sb3:", message(lambda: importlib.import_module("jam_env.task.sb3")))
-print("human:", message(lambda: gym.make("JamDrag-v0", render_mode="human")))
+print("human:", message(lambda: jam_env.JamDragEnv(render_mode="human")))
+# Only the modes this install serves are advertised, so Gymnasium's standard checker passes
+# (it makes the env in every advertised mode); warnings are errors here.
+import warnings
+from gymnasium.utils.env_checker import check_env
+assert jam_env.JamDragEnv.metadata["render_modes"] == ["rgb_array", "ansi"]
+with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    for task in jam_env.TASK_IDS:
+        check_env(gym.make(task).unwrapped)
+# gym.make falls back to Gymnasium's HumanRendering over rgb_array for a mode the env does not list.
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    human = gym.make("JamDrag-v0", render_mode="human")
+assert type(human).__name__ == "HumanRendering" and human.unwrapped.render_mode == "rgb_array"
+assert any("HumanRendering" in str(w.message) for w in caught)
+print("human via gym.make:", message(lambda: human.reset(seed=0)))  # that wrapper's window needs pygame
+print("checked: check_env")
 for name in {optional!r}:
     assert sys.modules[name] is None, name
 print("OK")
@@ -66,6 +85,24 @@ def test_env_runs_with_optional_dependencies_blocked():
     assert "jam_env.paper.analysis needs the 'paper' extra" in lines["analysis"]
     assert "jam_env.task.sb3 needs the 'train' extra: pip install 'jam_env[train]'" in lines["sb3"]
     assert "render_mode='human' needs the 'render' extra: pip install 'jam_env[render]'" in lines["human"]
+    assert lines["checked"] == "check_env"
+    assert "pygame is not installed" in lines["human via gym.make"]
+
+
+def test_check_env_passes_in_every_advertised_render_mode():
+    """With matplotlib installed, ``human`` is advertised too, and the checker makes the env in it."""
+    pytest.importorskip("matplotlib")
+    import warnings
+
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import jam_env
+
+    assert jam_env.JamDragEnv.metadata["render_modes"] == ["human", "rgb_array", "ansi"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(gym.make("JamDrag-v0").unwrapped)
 
 
 def test_cli_names_the_missing_extra(tmp_path):

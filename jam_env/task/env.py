@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .._extras import require
+from .._extras import has_extra, require
 from ..engine import batch
 from ..engine.rng import seed_key
 from ..engine.state import read_env_state
@@ -24,7 +24,19 @@ from .common import (
 )
 from .config import TaskConfig
 
+#: The render modes the constructor accepts; ``human`` needs the ``render`` extra (matplotlib).
 RENDER_MODES = ("human", "rgb_array", "ansi")
+
+
+def served_render_modes() -> list[str]:
+    """The render modes this install can serve, which ``metadata["render_modes"]`` advertises.
+
+    ``rgb_array`` and ``ansi`` need numpy alone; ``human`` is listed only where matplotlib is
+    installed, so Gymnasium's ``check_env`` (which makes the env in every listed mode) passes on the
+    core install, and ``gym.make(..., render_mode="human")`` there falls back to Gymnasium's own
+    ``HumanRendering`` wrapper over ``rgb_array`` (which needs pygame).
+    """
+    return [mode for mode in RENDER_MODES if mode != "human" or has_extra("render")]
 ENV_STATE_FORMAT = "jam_env.JamDragEnv"
 ENV_STATE_VERSION = 1
 
@@ -86,10 +98,11 @@ class JamDragEnv(gym.Env):
     ## Rewards
 
     A weighted sum of named terms (``reward_weights``; each term is in
-    ``info["reward_terms"]``).  Lengths are counted in units of ``ell =
-    v_scene*decision_time``, the medium's advance per decision at the scene's velocity,
-    and "relative advance" is the medium's advance relative to the cylinder, the
-    loading compression plus the slips (what compresses the grains):
+    ``info["reward_<term>"]``, and ``jam_env.reward_terms(info)`` gathers them into a dict).
+    Lengths are counted in units of ``ell = v_scene*decision_time``, the medium's advance
+    per decision at the scene's velocity, and "relative advance" is the medium's advance
+    relative to the cylinder, the loading compression plus the slips (what compresses the
+    grains):
 
     * ``work`` (weight 1): minus the excess drag work of the decision,
       ``integral (F - F0) dx / (F_scale*ell)`` over the relative advance ``x``;
@@ -108,13 +121,14 @@ class JamDragEnv(gym.Env):
     slipping ``D = dF/K``; the drag work per distance is the same for every policy
     measured (docs/agents.md).
 
-    ``info`` holds ``reward_terms``, the raw drag force ``force`` and its time
+    ``info`` is flat (plain numbers, no nested dict; ``jam_env.task.common.INFO_KEYS``): the weighted
+    terms ``reward_<term>``, the raw drag force ``force`` and its time
     average ``mean_force`` (force units), ``K``, ``v``, ``substeps``,
     ``relative_advance`` (cells), ``work`` (``integral F dx``, force x cells),
     ``stop_displacement`` (the stop's move caused by this decision's ``K``, cells),
     ``stop_position`` (from home, cells), and the decision's engine statistics
     ``avalanche_<stat>`` (counts, sizes, slips; see
-    ``jam_env.engine.kernels_common.STAT_NAMES``).
+    ``jam_env.engine.kernels_common.STAT_NAMES``), and the episode's medium ``medium_<field>``.
 
     ## Starting State
 
@@ -128,7 +142,10 @@ class JamDragEnv(gym.Env):
 
     Truncation only by the ``TimeLimit`` of the registration
     (``max_episode_steps=1000`` decisions, 2000 time units: about 5 sawtooth cycles at
-    ``K = 1``, 50 at ``K = 10``).
+    ``K = 1``, 50 at ``K = 10``).  The limit is not part of the env itself: ``gym.make``
+    wraps it in ``TimeLimit`` (``env.unwrapped`` never truncates), and ``gym.make_vec`` gives
+    it to each ``SyncVectorEnv`` sub-env's ``TimeLimit`` or, for the native vector env, as
+    ``max_episode_steps``; both take ``max_episode_steps=N`` to change it.
     Termination only with ``terminate_on_spanning=True``: the episode ends at
     the first system-spanning avalanche.
 
@@ -161,7 +178,7 @@ class JamDragEnv(gym.Env):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 30}
+    metadata = {"render_modes": served_render_modes(), "render_fps": 30}
 
     def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
