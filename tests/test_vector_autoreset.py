@@ -11,6 +11,7 @@ from scenes import SHORT
 import jam_env
 from jam_env import JamDragVectorEnv
 from jam_env.engine.observation import obs_dim
+from jam_env.task.common import INFO_KEYS, RESET_INFO_KEYS
 
 N_ENVS = 3
 MAX_STEPS = 4
@@ -119,6 +120,106 @@ def test_autoreset_mode_argument_and_make_vec():
     assert restored.autoreset_mode == AutoresetMode.SAME_STEP
     for _ in range(4):
         assert_step_equal(venv.step(np.zeros((2, 1))), restored.step(np.zeros((2, 1))))
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_infos_are_flat_in_the_single_env_and_every_vector_env(mode):
+    """One layout: the single env's info holds plain numbers under ``INFO_KEYS``; the native, sync and
+    async vector envs hold one array per key (and its mask), with no nested dict but ``final_info``."""
+    kwargs = {**SHORT, "max_episode_steps": 2}
+    env = gym.make("JamDrag-v0", **kwargs)
+    _, info = env.reset(seed=3)
+    assert sorted(info) == sorted(RESET_INFO_KEYS)
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert list(info) == list(INFO_KEYS)
+    assert {"medium_k0", "medium_k_t", "cylinder_position", "cylinder_displacement", "reward_work"} <= set(info)
+    assert all(type(v) in (int, float) for v in info.values()), {k: type(v) for k, v in info.items()}
+    assert jam_env.reward_terms(info) == {t: info[f"reward_{t}"] for t in jam_env.REWARD_TERMS}
+    envs = {"native": gym.make_vec("JamDrag-v0", num_envs=2, autoreset_mode=mode, **kwargs)}
+    for vm in ("sync", "async"):
+        envs[vm] = gym.make_vec("JamDrag-v0", num_envs=2, vectorization_mode=vm,
+                                vector_kwargs={"autoreset_mode": mode}, **kwargs)
+    steps = {}
+    try:
+        for name, venv in envs.items():
+            venv.reset(seed=5)
+            steps[name] = [venv.step(np.full((2, 1), a)) for a in (-1.0, 0.5, 0.0)]
+    finally:
+        for venv in envs.values():
+            venv.close()
+    for name, trace in steps.items():
+        for step in trace:
+            infos = step[4]
+            for key, value in infos.items():
+                if key in ("final_info", "final_obs", "_final_info", "_final_obs"):
+                    continue
+                assert isinstance(value, np.ndarray) and value.shape == (2,) and value.dtype.kind in "biuf", \
+                    (name, key, value)
+            if "final_info" in infos:
+                assert mode == AutoresetMode.SAME_STEP
+                assert all(isinstance(v, np.ndarray) and v.dtype.kind in "biuf" for v in infos["final_info"].values())
+        for native, other in zip(steps["native"], trace):
+            assert_step_equal(native, other)
+
+
+TORCHRL_MODES = [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED]
+
+
+@pytest.mark.parametrize("mode", TORCHRL_MODES, ids=[m.value for m in TORCHRL_MODES])
+def test_torchrl_wraps_sync_async_and_native_vector_envs_alike(mode):
+    """``GymWrapper`` over Gymnasium's sync and async vector envs and over the native one, in each autoreset
+    mode TorchRL accepts: ``check_env_specs`` passes, and the same seeded random rollout gives the same
+    tensors, every flat info key included (TorchRL reads infos itself only with same-step autoreset)."""
+    pytest.importorskip("torchrl")
+    import torch
+    from torchrl.envs import GymWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    kwargs = {**SHORT, "max_episode_steps": 3}
+    made = {"native": lambda: gym.make_vec("jam_env:JamDrag-v0", num_envs=2, autoreset_mode=mode, **kwargs)}
+    for vm in ("sync", "async"):
+        made[vm] = lambda vm=vm: gym.make_vec("jam_env:JamDrag-v0", num_envs=2, vectorization_mode=vm,
+                                              vector_kwargs={"autoreset_mode": mode}, **kwargs)
+    rollouts = {}
+    for name, make in made.items():
+        venv = make()
+        try:
+            env = GymWrapper(venv)
+        except RuntimeError as err:
+            venv.close()
+            assert mode == AutoresetMode.NEXT_STEP, err
+            pytest.skip(f"TorchRL refuses {mode}: {err}")
+        try:
+            if mode == AutoresetMode.DISABLED:
+                env.auto_register_info_dict()
+            check_env_specs(env)
+            env.set_seed(7)
+            torch.manual_seed(7)
+            rollouts[name] = env.rollout(8, break_when_any_done=False)
+        finally:
+            env.close()
+    for name, rollout in rollouts.items():
+        assert rollout.batch_size == (2, 8)
+        assert set(INFO_KEYS) <= set(rollout["next"].keys()), (name, sorted(rollout["next"].keys()))
+        assert rollout["next", "truncated"].any()
+        assert (rollout["next", "medium_k0"] != rollout["next", "medium_k0"][:, :1]).any()  # new episode, new medium
+        assert (rollout == rollouts["native"]).all(), name
+
+
+def test_torchrl_gym_env_with_num_envs_passes_check_env_specs():
+    pytest.importorskip("torchrl")
+    from torchrl.envs import GymEnv
+    from torchrl.envs.utils import check_env_specs
+
+    env = GymEnv("jam_env:JamDrag-v0", num_envs=2, max_episode_steps=3, **SHORT)  # TorchRL's AsyncVectorEnv
+    try:
+        check_env_specs(env)
+        rollout = env.rollout(7, break_when_any_done=False)
+    finally:
+        env.close()
+    assert rollout.batch_size == (2, 7)
+    assert set(INFO_KEYS) <= set(rollout["next"].keys())
+    assert rollout["next", "truncated"].sum() == 2 * 2  # at steps 3 and 6 in both sub-envs
 
 
 def test_torchrl_gym_env_and_vector_env_pass_check_env_specs():

@@ -97,7 +97,7 @@ class JamDragEnv(gym.Env):
 
     ## Rewards
 
-    A weighted sum of named terms (``reward_weights``; each term is in
+    A weighted sum of named terms (``reward_weights``; each term, unweighted, is in
     ``info["reward_<term>"]``, and ``jam_env.reward_terms(info)`` gathers them into a dict).
     Lengths are counted in units of ``ell = v_scene*decision_time``, the medium's advance
     per decision at the scene's velocity, and "relative advance" is the medium's advance
@@ -121,7 +121,7 @@ class JamDragEnv(gym.Env):
     slipping ``D = dF/K``; the drag work per distance is the same for every policy
     measured (docs/agents.md).
 
-    ``info`` is flat (plain numbers, no nested dict; ``jam_env.task.common.INFO_KEYS``): the weighted
+    ``info`` is flat (plain numbers, no nested dict; ``jam_env.task.common.INFO_KEYS``): the
     terms ``reward_<term>``, the raw drag force ``force`` and its time
     average ``mean_force`` (force units), ``K``, ``v``, ``substeps``,
     ``relative_advance`` (cells), ``work`` (``integral F dx``, force x cells),
