@@ -92,7 +92,7 @@ def _reproduce_args(parser: argparse.ArgumentParser) -> Runner:
 
 
 def _reproduce_run(args: argparse.Namespace) -> int:
-    require("paper", "python -m jam_env reproduce")
+    require("paper", f"{args._prog} reproduce")
     from .paper.analysis.executors import make_executor
     from .paper.reproduce import print_report, reproduce
 
@@ -129,7 +129,7 @@ def _demo_args(parser: argparse.ArgumentParser) -> Runner:
 
 
 def _demo_run(args: argparse.Namespace) -> int:
-    require("paper", "python -m jam_env demo")
+    require("paper", f"{args._prog} demo")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -203,9 +203,13 @@ def _cache_run(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------- main
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m jam_env",
-                                     description="JamDrag: the Kahng et al. (2001) granular drag model.")
+#: How each entry point is invoked (the program name in usage lines and messages).
+MODULE_PROG, SCRIPT_PROG = "python -m jam_env", "jam-env"
+
+
+def build_parser(prog: str = MODULE_PROG) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=prog, description="JamDrag: the Kahng et al. (2001) granular drag model.")
+    parser.set_defaults(_prog=prog)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name, (help_text, configure) in SUBCOMMANDS.items():
@@ -214,12 +218,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv: Sequence[str] | None = None, prog: str = MODULE_PROG) -> int:
+    """``python -m jam_env``; ``prog`` names the program in usage lines and messages."""
+    args = build_parser(prog).parse_args(argv)
     try:
         return int(args._run(args) or 0)
     except MissingExtraError as err:
         raise SystemExit(f"error: {err}") from None
+
+
+def script_main(argv: Sequence[str] | None = None) -> int:
+    """The installed ``jam-env`` command."""
+    return main(argv, prog=SCRIPT_PROG)
 
 
 if __name__ == "__main__":  # pragma: no cover

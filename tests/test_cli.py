@@ -16,6 +16,16 @@ def test_help_lists_subcommands(capsys):
     assert "reproduce" in text and "demo" in text
 
 
+def test_each_entry_point_names_itself(capsys):
+    for run, prog in ((cli.main, "python -m jam_env"), (cli.script_main, "jam-env")):
+        with pytest.raises(SystemExit):
+            run(["demo", "--help"])
+        assert capsys.readouterr().out.startswith(f"usage: {prog} demo ")
+        with pytest.raises(SystemExit):
+            run(["demo"])
+        assert capsys.readouterr().err.startswith(f"usage: {prog} demo ")
+
+
 @pytest.mark.parametrize("name", ["reproduce", "demo"])
 def test_subcommand_help(name, capsys):
     with pytest.raises(SystemExit) as exc:

@@ -123,6 +123,15 @@ def test_core_install_runs_the_env(wheel, tmp_path):
     assert out["extra_message"].startswith(
         "jam_env.paper.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
     assert list((tmp_path / "kernel-cache").rglob("*.nbi"))
+    script = python.with_name("jam-env")  # the installed command names itself, not `python -m jam_env`
+    run = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert run.returncode == 0 and run.stdout.startswith("usage: jam-env "), run.stdout + run.stderr
+    run = subprocess.run([str(script), "demo", "--out", str(tmp_path / "demo")], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert run.returncode == 1 and "error: jam-env demo needs the 'paper' extra" in run.stderr, run.stderr
+    run = subprocess.run([str(python), "-m", "jam_env", "--help"], capture_output=True, text=True, timeout=120,
+                         cwd=tmp_path)
+    assert run.returncode == 0 and run.stdout.startswith("usage: python -m jam_env "), run.stdout + run.stderr
     site = Path(out["file"]).parents[1]
     subprocess.run([str(python), "-m", "pip", "uninstall", "--quiet", "-y", "jam_env"], check=True, timeout=120)
     assert not list(site.glob("jam_env*")), "pip uninstall left files behind"
