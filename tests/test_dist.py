@@ -80,6 +80,13 @@ def wheel(tmp_path_factory) -> Path:
     return path
 
 
+def clean_env(tmp: Path) -> dict[str, str]:
+    """The environment of a process in a fresh venv: nothing of this checkout's or this shell's set-up."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "NUMBA_", "JAM_ENV_"))}
+    env["JAM_ENV_CACHE_DIR"] = str(tmp / "kernel-cache")
+    return env
+
+
 def fresh_venv(tmp: Path, wheel: Path, *pip_args: str) -> tuple[Path, dict]:
     """A new venv with the wheel and its core dependencies only; returns its python and the smoke result."""
     venv = tmp / "venv"
@@ -89,8 +96,7 @@ def fresh_venv(tmp: Path, wheel: Path, *pip_args: str) -> tuple[Path, dict]:
                     *pip_args], check=True, timeout=600)
     work = tmp / "work"
     work.mkdir()
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "NUMBA_", "JAM_ENV_"))}
-    env["JAM_ENV_CACHE_DIR"] = str(tmp / "kernel-cache")
+    env = clean_env(tmp)
     script = SMOKE.replace("OPTIONAL_NAMES", repr(OPTIONAL))
     run = subprocess.run([str(python), "-c", script], capture_output=True, text=True, timeout=600, cwd=work, env=env)
     assert run.returncode == 0, run.stderr
@@ -124,13 +130,14 @@ def test_core_install_runs_the_env(wheel, tmp_path):
         "jam_env.paper.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
     assert list((tmp_path / "kernel-cache").rglob("*.nbi"))
     script = python.with_name("jam-env")  # the installed command names itself, not `python -m jam_env`
-    run = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    env = clean_env(tmp_path)
+    run = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
     assert run.returncode == 0 and run.stdout.startswith("usage: jam-env "), run.stdout + run.stderr
     run = subprocess.run([str(script), "demo", "--out", str(tmp_path / "demo")], capture_output=True, text=True,
-                         timeout=120, cwd=tmp_path)
+                         timeout=120, cwd=tmp_path, env=env)
     assert run.returncode == 1 and "error: jam-env demo needs the 'paper' extra" in run.stderr, run.stderr
     run = subprocess.run([str(python), "-m", "jam_env", "--help"], capture_output=True, text=True, timeout=120,
-                         cwd=tmp_path)
+                         cwd=tmp_path, env=env)
     assert run.returncode == 0 and run.stdout.startswith("usage: python -m jam_env "), run.stdout + run.stderr
     site = Path(out["file"]).parents[1]
     subprocess.run([str(python), "-m", "pip", "uninstall", "--quiet", "-y", "jam_env"], check=True, timeout=120)
