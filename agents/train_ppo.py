@@ -1,6 +1,6 @@
 """Train stable-baselines3 PPO on ``JamDrag-v0`` (native vector env through the SB3 adapter).
 
-Hyperparameters come from ``agents/hyperparams/ppo.yml`` (rl-baselines3-zoo layout).
+Hyperparameters come from ``jam_env/hyperparams/ppo.yml`` (rl-baselines3-zoo layout).
 Checkpoints are written every ``--checkpoint-every`` steps to ``DIR/checkpoint/``;
 after Ctrl-C (which also saves) or a kill, ``--resume`` continues from the last
 checkpoint with the step count, normaliser statistics and learning curve intact.

@@ -11,7 +11,7 @@ Throughput, in env steps per second: *sampling* is what the trained policy's rol
 call; SB3: its ``collect_rollouts`` phases after the first, timed by a callback), both including
 the policy's forward passes; *training* is env steps per wall second of whole iterations
 (sampling plus updates), leaving out RLlib's first iteration (start-up of the env runners).
-SB3 runs PPO in this process with ``agents/hyperparams/ppo.yml`` for the same number of env
+SB3 runs PPO in this process with ``jam_env/hyperparams/ppo.yml`` for the same number of env
 steps (at least three rollouts).
 
     python -m agents.train_rllib --out runs/rllib --iterations 5

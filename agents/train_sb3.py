@@ -1,6 +1,6 @@
 """Train any stable-baselines3 algorithm on a registered JamDrag task, and evaluate it on held-out seeds.
 
-Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (rl-baselines3-zoo layout: one
+Hyperparameters come from ``jam_env/hyperparams/<algo>.yml`` (rl-baselines3-zoo layout: one
 block per env id; a task without its own block uses the ``JamDrag-v0`` block) and are
 validated before any work: an unknown key or a value of the wrong type raises
 ``HyperparamError`` naming the file, the env id and the key.

@@ -1,4 +1,7 @@
-"""Hyperparameter files in the rl-baselines3-zoo layout (``agents/hyperparams/<algo>.yml``): one loader.
+"""Hyperparameter files in the rl-baselines3-zoo layout (``jam_env/hyperparams/<algo>.yml``): one loader.
+
+The files are installed with the package (so RL-Zoo finds them in a wheel install too:
+``--conf-file jam_env.hyperparams.ppo``); this module is where they are checked and used.
 
 Every block is keyed by env id (a task without its own block uses ``JamDrag-v0``'s) and checked
 before any work: an unknown key or a value of the wrong type raises ``HyperparamError`` naming
@@ -16,11 +19,10 @@ from typing import Any
 import yaml
 
 import jam_env
+from jam_env.hyperparams import DEFAULT_ENV_ID, HYPERPARAMS_DIR
 
-HYPERPARAMS_DIR = Path(__file__).with_name("hyperparams")
 #: The PPO file the trainer reads by default.
 PPO_FILE = HYPERPARAMS_DIR / "ppo.yml"
-DEFAULT_ENV_ID = "JamDrag-v0"
 #: Algorithm name -> (module, class).  ``tqc`` needs sb3-contrib.
 ALGOS = {"ppo": ("stable_baselines3", "PPO"), "a2c": ("stable_baselines3", "A2C"),
          "sac": ("stable_baselines3", "SAC"), "td3": ("stable_baselines3", "TD3"),

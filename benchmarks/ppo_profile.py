@@ -10,7 +10,7 @@ The env time is measured around the adapter's ``reset``/``step_wait``
 same number of sub-envs, no learner) is measured in the same state, so the
 last column says how much of the env's speed training keeps.
 
-PPO is set up as ``agents.train_ppo`` trains it: ``agents/hyperparams/ppo.yml`` (16 envs, ``VecNormalize``);
+PPO is set up as ``agents.train_ppo`` trains it: ``jam_env/hyperparams/ppo.yml`` (16 envs, ``VecNormalize``);
 SAC uses SB3's defaults with 4 envs (one gradient step per env step, so it is
 much slower per step).  A short warm-up run compiles the kernels first.
 

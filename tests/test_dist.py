@@ -10,6 +10,8 @@ from __future__ import annotations
 import email
 import json
 import os
+import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -22,6 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 CONSTRAINTS_MIN = ROOT / "tests" / "constraints-min.txt"
 CORE = {"numpy", "numba", "gymnasium"}
 OPTIONAL = ("scipy", "matplotlib", "powerlaw", "tqdm", "torch", "stable_baselines3", "yaml", "agents")
+
+#: RL-Zoo, at the release the docs' command was tested with; torch's CPU build goes in first, so that
+#: RL-Zoo's dependencies pull no CUDA build.
+RL_ZOO, TORCH = "rl_zoo3==2.9.2", "torch==2.13.0"
 
 needs_dist = pytest.mark.skipif(not os.environ.get("JAM_ENV_DIST_TESTS"),
                                 reason="builds the wheel into fresh venvs (network, 1-3 min): make check-dist")
@@ -110,6 +116,8 @@ def test_wheel_has_only_the_jam_env_package(wheel):
     dist_info = next(t for t in top if t.endswith(".dist-info"))
     assert top == {"jam_env", dist_info}, top
     assert "jam_env/engine/fast.py" in names and "jam_env/_cache.py" in names
+    assert {f"jam_env/hyperparams/{algo}.{ext}" for algo in ("ppo", "a2c", "sac", "td3", "tqc")
+            for ext in ("yml", "py")} <= set(names)
     assert not [n for n in names if n.endswith((".nbi", ".nbc", ".pyc"))]
     meta = email.message_from_bytes(zipfile.ZipFile(wheel).read(f"{dist_info}/METADATA"))
     requires = meta.get_all("Requires-Dist")
@@ -168,3 +176,44 @@ def test_constraints_match_declared_lower_bounds():
     assert set(bounds) == CORE
     for name, bound in bounds.items():
         assert pins[name].startswith(bound) and pins[name].removeprefix(bound) in ("", ".0"), (name, pins[name])
+
+
+def check_dist_block() -> list[str]:
+    """The lines of docs/usage.md's bash block marked ``<!-- check-dist -->`` (RL-Zoo from a wheel)."""
+    text = (ROOT / "docs" / "usage.md").read_text()
+    (block,) = re.findall(r"<!-- check-dist -->\n```bash\n(.*?)```", text, re.S)
+    return [line for line in block.splitlines() if line.strip()]
+
+
+def test_the_rl_zoo_command_of_the_docs_is_what_check_dist_runs():
+    install, train = check_dist_block()
+    assert shlex.split(install) == ["pip", "install", "jam_env", "rl_zoo3"]
+    assert shlex.split(train)[:3] == ["python", "-m", "rl_zoo3.train"] and "jam_env.hyperparams.ppo" in train
+
+
+@needs_dist
+def test_rl_zoo_trains_from_the_wheel_with_the_packaged_hyperparameters(wheel, tmp_path):
+    """docs/usage.md's two lines in a fresh venv (the wheel for ``jam_env``), for 4096 steps: RL-Zoo trains
+    with exactly the ``ppo.yml`` block that the package installs."""
+    yaml = pytest.importorskip("yaml")
+    install, train = check_dist_block()
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    python = venv / "bin" / "python"
+    pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
+    subprocess.run([*pip, TORCH], check=True, timeout=1200)
+    packages = {"jam_env": str(wheel), "rl_zoo3": RL_ZOO}
+    subprocess.run([*pip, *(packages[name] for name in shlex.split(install)[2:])], check=True, timeout=1200)
+    work = tmp_path / "work"
+    work.mkdir()
+    command = [str(python) if word == "python" else word for word in shlex.split(train)]
+    run = subprocess.run([*command, "-n", "4096", "--seed", "0", "--num-threads", "1", "--log-folder", "logs"],
+                         capture_output=True, text=True, timeout=1200, cwd=work, env=clean_env(tmp_path))
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert "Loading hyperparameters from: jam_env.hyperparams.ppo" in run.stdout
+    assert re.findall(r"total_timesteps\s*\|\s*(\d+)", run.stdout)[-1] == "4096", run.stdout[-3000:]
+    saved = work / "logs" / "ppo" / "JamDrag-v0_1"
+    assert (saved / "JamDrag-v0.zip").is_file() and (saved / "JamDrag-v0" / "vecnormalize.pkl").is_file()
+    used = yaml.unsafe_load((saved / "JamDrag-v0" / "config.yml").read_text())  # RL-Zoo's own record
+    packaged = yaml.safe_load((ROOT / "jam_env" / "hyperparams" / "ppo.yml").read_text())["JamDrag-v0"]
+    assert dict(used) == packaged

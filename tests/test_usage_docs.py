@@ -15,7 +15,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "usage.md"
-BLOCK = re.compile(r"(?:<!-- (test|untested: [^>]*) -->\n)?```(\w+)\n(.*?)```", re.S)
+#: ``test``: run here; ``check-dist``: run by tests/test_dist.py in a fresh venv with the wheel;
+#: ``untested: why``: needs a library that no test environment has.
+BLOCK = re.compile(r"(?:<!-- (test|check-dist|untested: [^>]*) -->\n)?```(\w+)\n(.*?)```", re.S)
 
 
 def blocks() -> list[tuple[str | None, str, str]]:
@@ -52,22 +54,45 @@ def test_module_qualified_id_registers_in_a_fresh_process():
 
 
 def test_zoo_hyperparams_build_a_ppo_model():
-    """The shipped RL-Zoo YAML parses and its hyperparameters are valid for SB3's PPO on JamDrag-v0."""
+    """The packaged RL-Zoo hyperparameters: a block for every task, and they build an SB3 PPO model."""
     pytest.importorskip("stable_baselines3")
     run = run_python("""
-import yaml
 import torch
 from stable_baselines3 import PPO
+import jam_env
+from jam_env.hyperparams import ppo
 from jam_env.task.sb3 import JamDragSB3VecEnv
 
 torch.set_num_threads(1)
-hp = yaml.safe_load(open("agents/hyperparams/ppo.yml"))["JamDrag-v0"]
+assert set(jam_env.TASK_IDS) <= set(ppo.hyperparams)
+hp = dict(ppo.hyperparams["JamDrag-v0"])
 # What RL-Zoo accepts: normalize a bool or a "dict(...)" string, policy_kwargs a mapping or such a string.
-assert isinstance(hp["normalize"], (bool, str))
+assert isinstance(hp["normalize"], (bool, str, dict))
 for key in ("n_envs", "n_timesteps", "normalize", "env_kwargs"):
     hp.pop(key)
 if isinstance(hp["policy_kwargs"], str):
     hp["policy_kwargs"] = eval(hp["policy_kwargs"])
-PPO(env=JamDragSB3VecEnv(2, seed=0), device="cpu", **hp)
+PPO(env=JamDragSB3VecEnv(2, seed=0, **jam_env.TASK_IDS["JamDrag-v0"]), device="cpu", **hp)
 """)
     assert run.returncode == 0, run.stderr
+
+
+def test_zoo_modules_hold_every_task_and_the_files_values():
+    """``jam_env.hyperparams.<algo>.hyperparams`` is the file, with the ``JamDrag-v0`` block for tasks it lacks."""
+    pytest.importorskip("yaml")
+    import importlib
+
+    import yaml
+
+    import jam_env
+    from jam_env import hyperparams
+
+    for algo in hyperparams.ALGOS:
+        data = yaml.safe_load(hyperparams.path(algo).read_text())
+        zoo = importlib.import_module(f"jam_env.hyperparams.{algo}").hyperparams
+        assert set(zoo) == set(data) | set(jam_env.TASK_IDS), algo
+        for env_id, block in zoo.items():
+            assert block == data.get(env_id, data["JamDrag-v0"]), (algo, env_id)
+        assert zoo["JamDrag-v0"] is not zoo["JamDragStroke-v0"]  # RL-Zoo edits the block it uses
+    with pytest.raises(ValueError, match="no hyperparameters for 'dqn'"):
+        hyperparams.path("dqn")
