@@ -9,7 +9,7 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from scenes import SHORT
 
 import jam_env
-from jam_env import JamDragVectorEnv
+from jam_env import InvalidArgumentError, JamDragEnv, JamDragVectorEnv
 from jam_env.engine.observation import obs_dim
 from jam_env.task.common import INFO_KEYS, RESET_INFO_KEYS
 
@@ -88,6 +88,45 @@ def test_modes_match_sync_vector_env_bitwise(mode, terminate):
             np.testing.assert_array_equal(obs_n, obs_s)
             assert_infos_equal(info_n, info_s)
     assert ends >= N_ENVS * 2  # several episode ends (truncations, and terminations if enabled)
+
+
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+@pytest.mark.parametrize("keys", [["reward_work", "substeps", "force"], []])
+def test_info_keys_select_the_same_infos_in_the_native_and_the_sync_vector_env(mode, keys):
+    native, sync = make_pair(mode, info_keys=keys)
+    obs_n, info_n = native.reset(seed=4)
+    obs_s, info_s = sync.reset(seed=4)
+    assert_infos_equal(info_n, info_s)
+    assert set(info_n) == {k for key in keys for k in (key, f"_{key}")}  # every selected key, at every call
+    for t in range(2 * MAX_STEPS + 1):
+        actions = np.full(native.action_space.shape, (-1.0, 0.3, 1.0)[t % 3])
+        out_n, out_s = native.step(actions), sync.step(actions)
+        assert_step_equal(out_n, out_s)
+        assert {key for key in out_n[4] if not key.startswith("_") and not key.startswith("final_")} == set(keys)
+        if "final_info" in out_n[4]:
+            assert set(out_n[4]["final_info"]) == {k for key in keys for k in (key, f"_{key}")}
+        if mode == AutoresetMode.DISABLED and (out_n[2] | out_n[3]).any():
+            done = out_n[2] | out_n[3]
+            assert_infos_equal(native.reset(options={"reset_mask": done.copy()})[1],
+                               sync.reset(options={"reset_mask": done.copy()})[1])
+    restored = JamDragVectorEnv.from_state(native.get_state())
+    assert restored.info_keys == native.info_keys == tuple(k for k in INFO_KEYS if k in keys)
+    single = gym.make("JamDrag-v0", info_keys=keys, **SHORT).unwrapped
+    single.reset(seed=0)
+    assert JamDragEnv.from_state(single.get_state()).info_keys == single.info_keys
+
+
+def test_info_keys_are_checked():
+    for bad, message in ((["force", "nope"], "unknown keys \\['nope'\\]"), ("force", "a list of info keys"),
+                         (["force", "force"], "repeats a key")):
+        with pytest.raises(InvalidArgumentError, match=message):
+            JamDragVectorEnv(1, info_keys=bad, **SHORT)
+        with pytest.raises(InvalidArgumentError, match=message):
+            JamDragEnv(info_keys=bad, **SHORT)
+    with pytest.raises(InvalidArgumentError, match="info_keys"):
+        from jam_env.task.sb3 import JamDragSB3VecEnv
+
+        JamDragSB3VecEnv(1, info_keys=[], **SHORT)
 
 
 def test_disabled_mode_refuses_to_step_a_finished_sub_environment():

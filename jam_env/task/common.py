@@ -5,7 +5,8 @@ Every info key of a decision is one column of a float table: the ``out`` record'
 reward terms as ``reward_<term>`` (``engine/reward.py``) and the medium as ``medium_<field>``.
 ``INFO_KEYS`` lists them in that order; the single env reports one row as plain floats, the
 vector env one array per key.  Nothing is nested, so Gymnasium's vector wrappers and TorchRL
-take the infos as they are; ``reward_terms(info)`` gathers the terms into a dict.
+take the infos as they are; ``reward_terms(info)`` gathers the terms into a dict.  Both envs take
+``info_keys=[...]`` to report only some keys (``[]``: none), for loops that read few of them.
 """
 
 from __future__ import annotations
@@ -32,6 +33,23 @@ INFO_KEYS: tuple[str, ...] = (*(name for name, _ in OUT_FIELDS), *(f"avalanche_{
 #: Keys of the info dict returned by ``reset`` (a ``step`` info holds these and more).
 RESET_INFO_KEYS = ("force", "K", "v", *MEDIUM_INFO)
 _SUBSTEPS_AT = INFO_KEYS.index("substeps")
+
+
+def check_info_keys(info_keys: Any) -> tuple[str, ...] | None:
+    """``info_keys`` (a list of keys of ``INFO_KEYS``, or None for all) as a tuple in table order.
+
+    ``InvalidArgumentError`` naming an unknown key, a repeated key or a value of another type.
+    """
+    if info_keys is None:
+        return None
+    if isinstance(info_keys, str) or not isinstance(info_keys, (list, tuple)):
+        raise InvalidArgumentError(f"info_keys must be None or a list of info keys; got {info_keys!r}")
+    unknown = [key for key in info_keys if key not in INFO_KEYS]
+    if unknown:
+        raise InvalidArgumentError(f"info_keys has unknown keys {unknown!r}; allowed: {list(INFO_KEYS)}")
+    if len(set(info_keys)) != len(info_keys):
+        raise InvalidArgumentError(f"info_keys repeats a key: {list(info_keys)!r}")
+    return tuple(key for key in INFO_KEYS if key in info_keys)
 
 
 def reward_terms(info: dict[str, Any]) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from ..engine.state import read_env_state
 from ..errors import InvalidArgumentError
 from .common import (
     check_action,
+    check_info_keys,
     check_options,
     check_seed,
     make_spaces,
@@ -154,7 +155,8 @@ class JamDragEnv(gym.Env):
     ``gym.make("JamDrag-v0", control="stiffness", scene="default", params=None,
     decision_time=2.0, history_length=16, K_range=(1, 100), v_range=(0, 2),
     max_compression_per_step=None, reward_weights=None, burn_in=3.0,
-    terminate_on_spanning=False, stop_stroke=50.0, progress="relative", render_mode=None)``
+    terminate_on_spanning=False, stop_stroke=50.0, progress="relative", render_mode=None,
+    info_keys=None)``
 
     * ``scene``: ``"default"`` (``d=1, H=100``, the paper's other parameters) or
       ``"paper_fig2a"``, ``"paper_fig2b"``, ``"paper_fig2c"``, ``"paper_fig3b_soft"``;
@@ -162,7 +164,8 @@ class JamDragEnv(gym.Env):
     * ``max_compression_per_step``: default ``(g1-g0)/(4000*k0)``;
     * ``reward_weights``: a dict with keys from ``force, slip, size, progress, work``;
     * ``stop_stroke``: the stop's half-stroke in cells (``None``: unlimited);
-    * ``progress``: ``"relative"`` or ``"medium"``.
+    * ``progress``: ``"relative"`` or ``"medium"``;
+    * ``info_keys``: the info keys to report (``None``: all of ``INFO_KEYS``; ``[]``: none).
 
     ``gym.make("JamDragFreeStop-v0")`` is the v0 task: ``stop_stroke=None``,
     ``progress="medium"``, ``reward_weights={"force": 1, "work": 0}``.
@@ -180,9 +183,10 @@ class JamDragEnv(gym.Env):
 
     metadata = {"render_modes": served_render_modes(), "render_fps": 30}
 
-    def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, *, render_mode: str | None = None, info_keys: list[str] | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}; got {render_mode!r}")
+        self.info_keys = check_info_keys(info_keys)
         try:
             self.config = TaskConfig.from_kwargs(**kwargs)
         except TypeError as err:  # an unknown keyword: both a TypeError and a ValueError
@@ -222,7 +226,7 @@ class JamDragEnv(gym.Env):
         self._has_reset = True
         if self._renderer is not None:
             self._renderer.reset(b, 0)
-        return b.obs[0].copy(), reset_info(b, 0)
+        return b.obs[0].copy(), self._only_info_keys(reset_info(b, 0))
 
     def step(self, action):
         if not self._has_reset:
@@ -234,7 +238,10 @@ class JamDragEnv(gym.Env):
             self._renderer.record(b, 0)
             if self.render_mode == "human":
                 self.render()
-        return b.obs[0].copy(), reward, terminated, False, step_info(b, 0)
+        return b.obs[0].copy(), reward, terminated, False, self._only_info_keys(step_info(b, 0))
+
+    def _only_info_keys(self, info: dict[str, Any]) -> dict[str, Any]:
+        return info if self.info_keys is None else {key: info[key] for key in self.info_keys if key in info}
 
     def render(self):
         if self.render_mode is None:
@@ -272,6 +279,7 @@ class JamDragEnv(gym.Env):
         history (a restored env's frames start from the restored state).
         """
         return {"format": ENV_STATE_FORMAT, "version": ENV_STATE_VERSION, "render_mode": self.render_mode,
+                "info_keys": None if self.info_keys is None else list(self.info_keys),
                 "has_reset": self._has_reset, "batch": self._batch.get_state(),
                 "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
                 "np_random_seed": self._np_random_seed}
@@ -290,6 +298,9 @@ class JamDragEnv(gym.Env):
         if restored.render_mode != self.render_mode:
             raise ValueError(f"state['render_mode'] is {restored.render_mode!r}, this env's is "
                              f"{self.render_mode!r}; use JamDragEnv.from_state")
+        if restored.info_keys != self.info_keys:
+            raise ValueError(f"state['info_keys'] is {restored.info_keys!r}, this env's is {self.info_keys!r}; "
+                             "use JamDragEnv.from_state")
         spec = self.spec
         self.__dict__.update(restored.__dict__)
         self.spec = spec
@@ -300,7 +311,7 @@ class JamDragEnv(gym.Env):
         b, has_reset = read_env_state(state, ENV_STATE_FORMAT, ENV_STATE_VERSION)
         if b.num_envs != 1:
             raise ValueError("state['batch'] must hold exactly one environment")
-        env = cls(render_mode=state.get("render_mode"), **b.config.to_kwargs())
+        env = cls(render_mode=state.get("render_mode"), info_keys=state.get("info_keys"), **b.config.to_kwargs())
         env._batch = b
         env._has_reset = has_reset
         env._np_random = restore_generator(state.get("np_random"))

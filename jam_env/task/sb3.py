@@ -73,6 +73,9 @@ class JamDragSB3VecEnv(VecEnv):
         if "autoreset_mode" in kwargs:
             raise InvalidArgumentError("JamDragSB3VecEnv() got an unexpected keyword argument 'autoreset_mode' "
                                        "(SB3 uses same-step autoreset)")
+        if "info_keys" in kwargs:
+            raise InvalidArgumentError("JamDragSB3VecEnv() got an unexpected keyword argument 'info_keys' "
+                                       "(its infos are SB3's: force, mean_force and the episode's end)")
         if max_episode_steps is None:
             from .. import MAX_EPISODE_STEPS
 

@@ -20,6 +20,7 @@ from .common import (
     INFO_KEYS,
     RESET_INFO_KEYS,
     check_action,
+    check_info_keys,
     check_options,
     check_seed,
     info_rows,
@@ -39,7 +40,7 @@ from .kernel_choice import (
 
 MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
 #: Keyword arguments of the vector env that are not task settings (``TaskConfig``).
-VECTOR_ONLY_KWARGS = ("parallel", "autoreset_mode")
+VECTOR_ONLY_KWARGS = ("parallel", "autoreset_mode", "info_keys")
 VECTOR_STATE_FORMAT = "jam_env.JamDragVectorEnv"
 VECTOR_STATE_VERSION = 1
 
@@ -78,6 +79,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         autoreset_mode: an ``AutoresetMode`` or its value (``"NextStep"``, ``"SameStep"``,
             ``"Disabled"``).  ``gym.make_vec`` refuses ``vector_kwargs`` for a vector entry
             point: pass it as a keyword, ``gym.make_vec("JamDrag-v0", autoreset_mode=...)``.
+        info_keys: the info keys to report (``None``, the default: all of ``INFO_KEYS``; ``[]``:
+            none), as ``JamDragEnv(info_keys=...)`` does.  A loop that reads no info (RLlib's PPO,
+            for one) saves the per-env copies that RLlib and TorchRL make of every key.
         **kwargs: task arguments of ``JamDragEnv``.
 
     ``infos`` holds per-env arrays: ``force``, ``mean_force``, ``K``, ``v``,
@@ -91,13 +95,19 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  render_mode: str | None = None, parallel: bool | str = "auto",
-                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **kwargs: Any) -> None:
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, info_keys: list[str] | None = None,
+                 **kwargs: Any) -> None:
         self.num_envs = _check_int("num_envs", num_envs, 1, 1 << 20)
         if max_episode_steps is not None:
             max_episode_steps = _check_int("max_episode_steps", max_episode_steps, 1, 1 << 62)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env; got {render_mode!r}")
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+        self.info_keys = check_info_keys(info_keys)
+        keys = INFO_KEYS if self.info_keys is None else self.info_keys
+        self._info_keys, self._info_columns = keys, [INFO_KEYS.index(key) for key in keys]
+        self._mask_keys = tuple(f"_{key}" for key in keys)
+        self._substeps_at = keys.index("substeps") if "substeps" in keys else None
         try:
             self.config = TaskConfig.from_kwargs(**kwargs)
         except TypeError as err:  # an unknown keyword: both a TypeError and a ValueError
@@ -239,6 +249,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 "max_episode_steps": self.max_episode_steps, "render_mode": self.render_mode,
                 "parallel": self.parallel, "has_reset": self._has_reset,
                 "autoreset_mode": self.autoreset_mode.value,
+                "info_keys": None if self.info_keys is None else list(self.info_keys),
                 "elapsed": self._elapsed.copy(), "autoreset": self._autoreset.copy(),
                 "np_random": [rng.bit_generator.state for rng in self._rngs],
                 "batch": self._batch.get_state()}
@@ -251,7 +262,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             venv = cls(b.num_envs, max_episode_steps=state.get("max_episode_steps"),
                        render_mode=state.get("render_mode"), parallel=state.get("parallel"),
                        autoreset_mode=state.get("autoreset_mode", AutoresetMode.NEXT_STEP.value),
-                       **b.config.to_kwargs())
+                       info_keys=state.get("info_keys"), **b.config.to_kwargs())
         except ValueError as err:
             raise ValueError(f"state: {err}") from None
         venv._batch = b
@@ -345,16 +356,15 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         # Every value is a row of one fresh array (the info table, transposed) and every mask a row of
         # another: a handful of numpy calls per step instead of one per key (the Python part of a step
         # bounds what the parallel kernel can gain).
-        values = list(info_rows(self._batch).T.copy())
-        values[_SUBSTEPS_AT] = values[_SUBSTEPS_AT].astype(np.int64)
-        infos = dict(zip(INFO_KEYS, values))
-        infos.update(zip(_MASK_KEYS, np.repeat(mask[None, :], len(INFO_KEYS), axis=0)))
+        if not self._info_keys:
+            return {}
+        table = info_rows(self._batch)
+        values = list((table if self.info_keys is None else table[:, self._info_columns]).T.copy())
+        if self._substeps_at is not None:
+            values[self._substeps_at] = values[self._substeps_at].astype(np.int64)
+        infos = dict(zip(self._info_keys, values))
+        infos.update(zip(self._mask_keys, np.repeat(mask[None, :], len(self._info_keys), axis=0)))
         return infos
-
-
-_SUBSTEPS_AT = INFO_KEYS.index("substeps")
-#: The mask of every info key, ``_<key>``.
-_MASK_KEYS = tuple(f"_{key}" for key in INFO_KEYS)
 
 
 def modes(mask: np.ndarray, where_true: int, where_false: int) -> np.ndarray:
