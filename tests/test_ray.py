@@ -294,11 +294,52 @@ def test_rllib_trains_on_the_cluster_and_its_checkpoint_loads(cluster, tmp_path)
                          text=True, timeout=240)
     assert run.returncode == 0, run.stderr[-3000:]
     doc = json.loads((out / "rllib.json").read_text())
-    assert [it["env_steps"] for it in doc["iterations"]] == [400, 400]
-    assert doc["sampling"]["env_steps"] >= 400 and doc["sampling_steps_per_second"] > 0
+    # A warm-up iteration, then the two timed ones, each followed by a sampling round of one batch.
+    assert [it["env_steps"] for it in doc["iterations"]] == [400, 400, 400]
+    assert doc["sampling"]["env_steps"] >= 2 * 400 and doc["sampling_steps_per_second"] > 0
     assert doc["ratio_sampling"] > 0 and doc["ratio_training"] > 0 and "ratio" in run.stdout
+    # The default set-up steps the native vector env: one compiled call per batch of envs.
+    assert doc["vectorize"] == "vector_entry_point" and doc["env_classes"] == ["JamDragVectorEnv"] * 2
+    assert [s["setup"] for s in doc["setups"]] == ["vector_entry_point"]
+    assert "(JamDragVectorEnv) | 2 env runners x 1 |" in run.stdout
     from agents.train_rllib import greedy_return, load_policy
 
     module = load_policy(doc["checkpoint"])
     assert sum(p.numel() for p in module.parameters()) > 0
     assert greedy_return(doc["checkpoint"], steps=5) == pytest.approx(doc["greedy_return_200"], abs=1e9)
+
+
+def test_rllib_env_runner_steps_the_native_vector_env_in_one_call_per_batch(monkeypatch):
+    """``gym_env_vectorize_mode="vector_entry_point"``: RLlib's env runner holds a ``JamDragVectorEnv`` and
+    steps all of its envs with one call (no single env is stepped), with the set-up's env options."""
+    from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
+
+    from agents.train_rllib import build_config
+    from jam_env import JamDragEnv, JamDragVectorEnv
+
+    runner = SingleAgentEnvRunner(config=build_config(0, 4, 64, 32, 1, 0, "vector_entry_point"))
+    venv = runner.env.unwrapped
+    assert type(venv) is JamDragVectorEnv and venv.num_envs == 4
+    assert venv.info_keys == ("force", "mean_force") and venv.parallel is False and venv.max_episode_steps == 1000
+    calls = {"vector": 0, "single": 0}
+    vector_step = venv.step
+
+    def counted(actions):
+        calls["vector"] += 1
+        return vector_step(actions)
+
+    def single_step(self, action):
+        calls["single"] += 1
+        raise AssertionError("a single env was stepped")
+
+    monkeypatch.setattr(venv, "step", counted)
+    monkeypatch.setattr(JamDragEnv, "step", single_step)
+    episodes = runner.sample(num_timesteps=40)
+    finished = sum(episode.is_done for episode in episodes)
+    assert sum(len(episode) for episode in episodes) >= 40
+    assert 10 <= calls["vector"] <= 10 + finished and calls["single"] == 0  # a finished env resets in a step
+    runner.stop()
+    sync = SingleAgentEnvRunner(config=build_config(0, 2, 64, 32, 1, 0, "sync"))
+    assert [type(env.unwrapped).__name__ for env in sync.env.unwrapped.envs] == ["JamDragEnv"] * 2
+    assert sync.env.unwrapped.envs[0].unwrapped.info_keys == ("force", "mean_force")
+    sync.stop()
