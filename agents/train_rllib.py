@@ -1,5 +1,5 @@
-"""Train RLlib's PPO on ``JamDrag-v0`` with env runners in Ray worker processes, save a checkpoint,
-load its policy back, and compare the throughput with stable-baselines3's in the same run.
+"""Train RLlib's PPO on ``JamDrag-v0`` (or ``--task``) with env runners in Ray worker processes, save a
+checkpoint, load its policy back, and compare the throughput with stable-baselines3's in the same run.
 
 The env is given to RLlib as ``"jam_env:JamDrag-v0"``: every env runner's ``gym.make_vec`` imports
 ``jam_env`` (which registers the task) by itself, so workers need no set-up step, only ``jam_env``
@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-ENV = "jam_env:JamDrag-v0"
+#: The default task (``--task``); RLlib gets it as ``jam_env:<task>``, through which its env runners import jam_env.
 TASK = "JamDrag-v0"
 MODULE_PATH = ("learner_group", "learner", "rl_module", "default_policy")
 #: The info keys RLlib's envs report: those that the SB3 adapter reports per step (RLlib's PPO reads none).
@@ -70,11 +70,20 @@ SETUPS = {"vector_entry_point": ("vector_entry_point", True, "RLlib, native vect
           "defaults": ("sync", False, "RLlib defaults: `SyncVectorEnv`, every info key, actions unsquashed")}
 
 
-def ppo_setup() -> dict[str, Any]:
+def env_id(task: str) -> str:
+    """RLlib's id of a registered task: ``jam_env:<task>``."""
+    import jam_env
+
+    if task not in jam_env.TASK_IDS:
+        raise ValueError(f"unknown task {task!r}; choose from {', '.join(jam_env.TASK_IDS)}")
+    return f"jam_env:{task}"
+
+
+def ppo_setup(task: str = TASK) -> dict[str, Any]:
     """``ppo.yml``'s PPO set-up as both trainers take it: the train batch and RLlib's ``training`` arguments."""
     from .zoo import Recipe
 
-    recipe = Recipe.load(env_id=TASK)
+    recipe = Recipe.load(env_id=task)
     hp = recipe.ppo
     net_arch = hp.get("policy_kwargs", {}).get("net_arch", [64, 64])
     hidden = list(net_arch["pi"] if isinstance(net_arch, dict) else net_arch)
@@ -88,7 +97,7 @@ def ppo_setup() -> dict[str, Any]:
 
 
 def build_config(env_runners: int, envs_per_runner: int, batch: int, minibatch: int, epochs: int, seed: int,
-                 setup: str = "vector_entry_point"):
+                 setup: str = "vector_entry_point", task: str = TASK):
     """RLlib's PPO on ``JamDrag-v0`` in one of ``SETUPS``; ``"vector_entry_point"`` steps the native vector env."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
@@ -96,12 +105,12 @@ def build_config(env_runners: int, envs_per_runner: int, batch: int, minibatch: 
     if setup not in SETUPS:
         raise ValueError(f"setup must be one of {', '.join(SETUPS)}; got {setup!r}")
     vectorize, tuned, _ = SETUPS[setup]
-    ppo = ppo_setup()
+    ppo = ppo_setup(task)
     env_config: dict[str, Any] = {"info_keys": INFO_KEYS} if tuned else {}
     if vectorize == "vector_entry_point":  # a vector-env option; the single envs of a SyncVectorEnv have none
         env_config["parallel"] = False
     return (PPOConfig()
-            .environment(ENV, env_config=env_config, **({"normalize_actions": False} if tuned else {}))
+            .environment(env_id(task), env_config=env_config, **({"normalize_actions": False} if tuned else {}))
             .env_runners(num_env_runners=env_runners, num_envs_per_env_runner=envs_per_runner,
                          gym_env_vectorize_mode=vectorize, num_cpus_per_env_runner=1)
             .learners(num_learners=0)
@@ -123,11 +132,12 @@ class RLlibTrainer:
     """One RLlib PPO set-up: ``iteration()`` trains once, ``sample_round()`` samples one train batch."""
 
     def __init__(self, setup: str, *, env_runners: int, envs_per_runner: int, batch: int, minibatch: int,
-                 epochs: int, seed: int) -> None:
+                 epochs: int, seed: int, task: str = TASK) -> None:
         self.name = f"RLlib {setup} ({env_runners} x {envs_per_runner} envs)"
         self.setup, self.vectorize, self.batch = setup, SETUPS[setup][0], batch
         self.env_runners, self.envs_per_runner = env_runners, envs_per_runner
-        self.algo = build_config(env_runners, envs_per_runner, batch, minibatch, epochs, seed, setup).build_algo()
+        self.algo = build_config(env_runners, envs_per_runner, batch, minibatch, epochs, seed, setup,
+                                 task).build_algo()
         self.env_classes = self.algo.env_runner_group.foreach_env_runner(
             lambda runner: type(runner.env.unwrapped).__name__, local_env_runner=False)
         self.iterations: list[dict[str, Any]] = []
@@ -170,7 +180,7 @@ class SB3Trainer:
     """SB3 PPO as ``ppo.yml`` sets it up, on the task RLlib's ``"jam_env:JamDrag-v0"`` makes; one rollout and
     update per ``iteration()``, its rollout timed."""
 
-    def __init__(self, seed: int) -> None:
+    def __init__(self, seed: int, task: str = TASK) -> None:
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
 
@@ -180,9 +190,9 @@ class SB3Trainer:
         from .zoo import Recipe
 
         self.name = "SB3"
-        recipe = Recipe.load(env_id=TASK)
+        recipe = Recipe.load(env_id=task)
         self.n_envs = recipe.n_envs
-        env_kwargs = {**jam_env.TASK_IDS[TASK], **recipe.env_kwargs, "parallel": False}
+        env_kwargs = {**jam_env.TASK_IDS[task], **recipe.env_kwargs, "parallel": False}
         self.venv, _ = make_vec_env(self.n_envs, seed, env_kwargs, recipe.normalize, recipe.gamma)
         self.model = PPO(recipe.policy, self.venv, seed=seed, device="cpu", **recipe.ppo)
         self.iterations: list[dict[str, Any]] = []
@@ -228,7 +238,7 @@ class SB3Trainer:
 def compare(*, out: str | Path, setups: Sequence[str] = ("vector_entry_point",), iterations: int = 5,
             env_runners: int = 2, envs_per_runner: int | None = None, batch: int | None = None,
             minibatch: int | None = None, epochs: int | None = None, seed: int = 0, address: str | None = None,
-            sb3: bool = True, log=print) -> dict[str, Any]:
+            sb3: bool = True, task: str = TASK, log=print) -> dict[str, Any]:
     """Train every RLlib set-up (and SB3) in turns, checkpoint the first set-up to ``out/checkpoint``, and
     return the throughput of each.  ``None`` takes ``ppo.yml``'s value: its ``n_envs`` spread over the env
     runners, its batch, minibatch and epochs."""
@@ -239,7 +249,7 @@ def compare(*, out: str | Path, setups: Sequence[str] = ("vector_entry_point",),
     # RLlib's learner runs in this process (num_learners=0), as SB3 does: one torch thread for both (with
     # two, RLlib's updates took 30x longer beside the env runners on the shared 2-core machine).
     torch.set_num_threads(1)
-    setup = ppo_setup()
+    setup = ppo_setup(task)
     envs_per_runner = envs_per_runner or -(-setup["n_envs"] // env_runners)
     batch, minibatch, epochs = batch or setup["batch"], minibatch or setup["minibatch"], epochs or setup["epochs"]
     ray = import_ray()
@@ -253,9 +263,9 @@ def compare(*, out: str | Path, setups: Sequence[str] = ("vector_entry_point",),
             raise ValueError(f"{len(setups)} set-up(s) x {env_runners} env runners need {needed} CPUs; the Ray "
                              f"cluster has {cpus:g}")
         rllib = [RLlibTrainer(name, env_runners=env_runners, envs_per_runner=envs or envs_per_runner, batch=batch,
-                              minibatch=minibatch, epochs=epochs, seed=seed)
+                              minibatch=minibatch, epochs=epochs, seed=seed, task=task)
                  for name, envs in map(parse_setup, setups)]
-        trainers: list[Any] = [*rllib, *([SB3Trainer(seed)] if sb3 else [])]
+        trainers: list[Any] = [*rllib, *([SB3Trainer(seed, task)] if sb3 else [])]
         for trainer in trainers:
             it = trainer.iteration()
             log(f"{trainer.name}: warm-up iteration, {it['env_steps']} env steps in {it['wall_seconds']:.1f} s")
@@ -269,7 +279,7 @@ def compare(*, out: str | Path, setups: Sequence[str] = ("vector_entry_point",),
                     + (f", episode return {it['episode_return_mean']}" if "episode_return_mean" in it else ""))
         ckpt = Path(rllib[0].algo.save_to_path(str((out / "checkpoint").resolve())))
         summaries = [trainer.summary() for trainer in rllib]
-        doc = {"env": ENV, "train_batch": batch, "minibatch": minibatch, "epochs": epochs, **summaries[0],
+        doc = {"env": env_id(task), "train_batch": batch, "minibatch": minibatch, "epochs": epochs, **summaries[0],
                "checkpoint": str(ckpt), "setups": summaries}
         if sb3:
             base = trainers[-1].summary()
@@ -293,13 +303,13 @@ def load_policy(checkpoint: str | Path):
     return RLModule.from_checkpoint(str(Path(checkpoint).joinpath(*MODULE_PATH)))
 
 
-def greedy_return(checkpoint: str | Path, steps: int = 200, seed: int = 0) -> float:
-    """Return of ``steps`` decisions of one ``JamDrag-v0`` episode under the checkpoint's mean action."""
+def greedy_return(checkpoint: str | Path, steps: int = 200, seed: int = 0, task: str = TASK) -> float:
+    """Return of ``steps`` decisions of one ``task`` episode under the checkpoint's mean action."""
     import gymnasium as gym
     import torch
 
     module = load_policy(checkpoint)
-    env = gym.make(ENV)
+    env = gym.make(env_id(task))
     obs, _ = env.reset(seed=seed)
     total = 0.0
     for _ in range(steps):
@@ -352,6 +362,8 @@ def throughput_table(doc: dict[str, Any]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import jam_env
+
     parser = argparse.ArgumentParser(prog="python -m agents.train_rllib", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/rllib", help="output directory (checkpoint/, rllib.json)")
     parser.add_argument("--iterations", type=int, default=5,
@@ -367,6 +379,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="RLlib set-ups to run, taking turns, comma-separated from "
                              f"{', '.join(SETUPS)}, each optionally NAME:ENVS (envs per env runner; default: "
                              "vector_entry_point, the native vector env)")
+    parser.add_argument("--task", default=TASK, choices=sorted(jam_env.TASK_IDS),
+                        help="registered task (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--address", default=None, metavar="HOST:PORT", help="run on this Ray cluster")
     parser.add_argument("--no-sb3", action="store_true", help="skip the SB3 throughput comparison")
@@ -390,11 +404,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             probe(args.address)
         doc = compare(out=out, setups=args.setups, iterations=args.iterations, env_runners=args.env_runners,
                       envs_per_runner=args.envs_per_runner, batch=args.batch, minibatch=args.minibatch,
-                      epochs=args.epochs, seed=args.seed, address=args.address, sb3=not args.no_sb3, log=log)
+                      epochs=args.epochs, seed=args.seed, address=args.address, sb3=not args.no_sb3,
+                      task=args.task, log=log)
     except (ValueError, ImportError, ConnectionError) as err:
         print(f"python -m agents.train_rllib: error: {err}", file=sys.stderr)
         return 2
-    doc["greedy_return_200"] = greedy_return(doc["checkpoint"])
+    doc["greedy_return_200"] = greedy_return(doc["checkpoint"], task=args.task)
     print(f"checkpoint: {doc['checkpoint']} (loads back; 200 greedy decisions return {doc['greedy_return_200']:.1f})")
     if "sb3" in doc:
         sb3 = doc["sb3"]
