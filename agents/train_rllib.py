@@ -177,8 +177,8 @@ class RLlibTrainer:
 
 
 class SB3Trainer:
-    """SB3 PPO as ``ppo.yml`` sets it up, on the task RLlib's ``"jam_env:JamDrag-v0"`` makes; one rollout and
-    update per ``iteration()``, its rollout timed."""
+    """SB3 PPO as ``ppo.yml`` sets it up, on the task that RLlib's ``jam_env:<task>`` makes (the registration's
+    keyword arguments); one rollout and update per ``iteration()``, its rollout timed."""
 
     def __init__(self, seed: int, task: str = TASK) -> None:
         from stable_baselines3 import PPO
