@@ -10,6 +10,8 @@ from __future__ import annotations
 import email
 import json
 import os
+import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -22,6 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 CONSTRAINTS_MIN = ROOT / "tests" / "constraints-min.txt"
 CORE = {"numpy", "numba", "gymnasium"}
 OPTIONAL = ("scipy", "matplotlib", "powerlaw", "tqdm", "torch", "stable_baselines3", "yaml", "agents")
+
+#: RL-Zoo, at the release the docs' command was tested with; torch's CPU build goes in first, so that
+#: RL-Zoo's dependencies pull no CUDA build.
+RL_ZOO, TORCH = "rl_zoo3==2.9.2", "torch==2.13.0"
 
 needs_dist = pytest.mark.skipif(not os.environ.get("JAM_ENV_DIST_TESTS"),
                                 reason="builds the wheel into fresh venvs (network, 1-3 min): make check-dist")
@@ -46,6 +52,12 @@ sync = gym.make_vec("JamDrag-v0", num_envs=2, vectorization_mode="sync",
                     wrappers=[gym.wrappers.RecordEpisodeStatistics])
 sync.reset(seed=0)
 sync.step(sync.action_space.sample())
+# Gymnasium's standard checker, warnings as errors: it makes the env in every advertised render mode.
+import warnings
+from gymnasium.utils.env_checker import check_env
+with warnings.catch_warnings():
+    warnings.simplefilter("error")
+    check_env(gym.make("JamDrag-v0").unwrapped)
 try:
     import jam_env.paper.reproduce
     extra_message = None
@@ -55,7 +67,7 @@ print(json.dumps({
     "versions": {"numpy": np.__version__, "numba": numba.__version__, "gymnasium": gym.__version__},
     "jam_env": jam_env.__version__, "file": jam_env.__file__,
     "importable": {name: importlib.util.find_spec(name) is not None for name in OPTIONAL_NAMES},
-    "extra_message": extra_message,
+    "extra_message": extra_message, "render_modes": jam_env.JamDragEnv.metadata["render_modes"],
 }))
 """
 
@@ -74,6 +86,13 @@ def wheel(tmp_path_factory) -> Path:
     return path
 
 
+def clean_env(tmp: Path) -> dict[str, str]:
+    """The environment of a process in a fresh venv: nothing of this checkout's or this shell's set-up."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "NUMBA_", "JAM_ENV_"))}
+    env["JAM_ENV_CACHE_DIR"] = str(tmp / "kernel-cache")
+    return env
+
+
 def fresh_venv(tmp: Path, wheel: Path, *pip_args: str) -> tuple[Path, dict]:
     """A new venv with the wheel and its core dependencies only; returns its python and the smoke result."""
     venv = tmp / "venv"
@@ -83,8 +102,7 @@ def fresh_venv(tmp: Path, wheel: Path, *pip_args: str) -> tuple[Path, dict]:
                     *pip_args], check=True, timeout=600)
     work = tmp / "work"
     work.mkdir()
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "NUMBA_", "JAM_ENV_"))}
-    env["JAM_ENV_CACHE_DIR"] = str(tmp / "kernel-cache")
+    env = clean_env(tmp)
     script = SMOKE.replace("OPTIONAL_NAMES", repr(OPTIONAL))
     run = subprocess.run([str(python), "-c", script], capture_output=True, text=True, timeout=600, cwd=work, env=env)
     assert run.returncode == 0, run.stderr
@@ -98,6 +116,8 @@ def test_wheel_has_only_the_jam_env_package(wheel):
     dist_info = next(t for t in top if t.endswith(".dist-info"))
     assert top == {"jam_env", dist_info}, top
     assert "jam_env/engine/fast.py" in names and "jam_env/_cache.py" in names
+    assert {f"jam_env/hyperparams/{algo}.{ext}" for algo in ("ppo", "a2c", "sac", "td3", "tqc")
+            for ext in ("yml", "py")} <= set(names)
     assert not [n for n in names if n.endswith((".nbi", ".nbc", ".pyc"))]
     meta = email.message_from_bytes(zipfile.ZipFile(wheel).read(f"{dist_info}/METADATA"))
     requires = meta.get_all("Requires-Dist")
@@ -113,9 +133,20 @@ def test_core_install_runs_the_env(wheel, tmp_path):
     python, out = fresh_venv(tmp_path, wheel)
     assert "site-packages" in out["file"]
     assert not any(out["importable"].values()), out["importable"]
+    assert out["render_modes"] == ["rgb_array", "ansi"]  # and check_env passed in both
     assert out["extra_message"].startswith(
         "jam_env.paper.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
     assert list((tmp_path / "kernel-cache").rglob("*.nbi"))
+    script = python.with_name("jam-env")  # the installed command names itself, not `python -m jam_env`
+    env = clean_env(tmp_path)
+    run = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    assert run.returncode == 0 and run.stdout.startswith("usage: jam-env "), run.stdout + run.stderr
+    run = subprocess.run([str(script), "demo", "--out", str(tmp_path / "demo")], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path, env=env)
+    assert run.returncode == 1 and "error: jam-env demo needs the 'paper' extra" in run.stderr, run.stderr
+    run = subprocess.run([str(python), "-m", "jam_env", "--help"], capture_output=True, text=True, timeout=120,
+                         cwd=tmp_path, env=env)
+    assert run.returncode == 0 and run.stdout.startswith("usage: python -m jam_env "), run.stdout + run.stderr
     site = Path(out["file"]).parents[1]
     subprocess.run([str(python), "-m", "pip", "uninstall", "--quiet", "-y", "jam_env"], check=True, timeout=120)
     assert not list(site.glob("jam_env*")), "pip uninstall left files behind"
@@ -145,3 +176,44 @@ def test_constraints_match_declared_lower_bounds():
     assert set(bounds) == CORE
     for name, bound in bounds.items():
         assert pins[name].startswith(bound) and pins[name].removeprefix(bound) in ("", ".0"), (name, pins[name])
+
+
+def check_dist_block() -> list[str]:
+    """The lines of docs/usage.md's bash block marked ``<!-- check-dist -->`` (RL-Zoo from a wheel)."""
+    text = (ROOT / "docs" / "usage.md").read_text()
+    (block,) = re.findall(r"<!-- check-dist -->\n```bash\n(.*?)```", text, re.S)
+    return [line for line in block.splitlines() if line.strip()]
+
+
+def test_the_rl_zoo_command_of_the_docs_is_what_check_dist_runs():
+    install, train = check_dist_block()
+    assert shlex.split(install) == ["pip", "install", "jam_env", "rl_zoo3"]
+    assert shlex.split(train)[:3] == ["python", "-m", "rl_zoo3.train"] and "jam_env.hyperparams.ppo" in train
+
+
+@needs_dist
+def test_rl_zoo_trains_from_the_wheel_with_the_packaged_hyperparameters(wheel, tmp_path):
+    """docs/usage.md's two lines in a fresh venv (the wheel for ``jam_env``), for 4096 steps: RL-Zoo trains
+    with exactly the ``ppo.yml`` block that the package installs."""
+    yaml = pytest.importorskip("yaml")
+    install, train = check_dist_block()
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    python = venv / "bin" / "python"
+    pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
+    subprocess.run([*pip, TORCH], check=True, timeout=1200)
+    packages = {"jam_env": str(wheel), "rl_zoo3": RL_ZOO}
+    subprocess.run([*pip, *(packages[name] for name in shlex.split(install)[2:])], check=True, timeout=1200)
+    work = tmp_path / "work"
+    work.mkdir()
+    command = [str(python) if word == "python" else word for word in shlex.split(train)]
+    run = subprocess.run([*command, "-n", "4096", "--seed", "0", "--num-threads", "1", "--log-folder", "logs"],
+                         capture_output=True, text=True, timeout=1200, cwd=work, env=clean_env(tmp_path))
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert "Loading hyperparameters from: jam_env.hyperparams.ppo" in run.stdout
+    assert re.findall(r"total_timesteps\s*\|\s*(\d+)", run.stdout)[-1] == "4096", run.stdout[-3000:]
+    saved = work / "logs" / "ppo" / "JamDrag-v0_1"
+    assert (saved / "JamDrag-v0.zip").is_file() and (saved / "JamDrag-v0" / "vecnormalize.pkl").is_file()
+    used = yaml.unsafe_load((saved / "JamDrag-v0" / "config.yml").read_text())  # RL-Zoo's own record
+    packaged = yaml.safe_load((ROOT / "jam_env" / "hyperparams" / "ppo.yml").read_text())["JamDrag-v0"]
+    assert dict(used) == packaged

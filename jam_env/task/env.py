@@ -7,13 +7,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .._extras import require
+from .._extras import has_extra, require
 from ..engine import batch
 from ..engine.rng import seed_key
 from ..engine.state import read_env_state
 from ..errors import InvalidArgumentError
 from .common import (
     check_action,
+    check_info_keys,
     check_options,
     check_seed,
     make_spaces,
@@ -24,7 +25,19 @@ from .common import (
 )
 from .config import TaskConfig
 
+#: The render modes the constructor accepts; ``human`` needs the ``render`` extra (matplotlib).
 RENDER_MODES = ("human", "rgb_array", "ansi")
+
+
+def served_render_modes() -> list[str]:
+    """The render modes this install can serve, which ``metadata["render_modes"]`` advertises.
+
+    ``rgb_array`` and ``ansi`` need numpy alone; ``human`` is listed only where matplotlib is
+    installed, so Gymnasium's ``check_env`` (which makes the env in every listed mode) passes on the
+    core install, and ``gym.make(..., render_mode="human")`` there falls back to Gymnasium's own
+    ``HumanRendering`` wrapper over ``rgb_array`` (which needs pygame).
+    """
+    return [mode for mode in RENDER_MODES if mode != "human" or has_extra("render")]
 ENV_STATE_FORMAT = "jam_env.JamDragEnv"
 ENV_STATE_VERSION = 1
 
@@ -85,11 +98,12 @@ class JamDragEnv(gym.Env):
 
     ## Rewards
 
-    A weighted sum of named terms (``reward_weights``; each term is in
-    ``info["reward_terms"]``).  Lengths are counted in units of ``ell =
-    v_scene*decision_time``, the medium's advance per decision at the scene's velocity,
-    and "relative advance" is the medium's advance relative to the cylinder, the
-    loading compression plus the slips (what compresses the grains):
+    A weighted sum of named terms (``reward_weights``; each term, unweighted, is in
+    ``info["reward_<term>"]``, and ``jam_env.reward_terms(info)`` gathers them into a dict).
+    Lengths are counted in units of ``ell = v_scene*decision_time``, the medium's advance
+    per decision at the scene's velocity, and "relative advance" is the medium's advance
+    relative to the cylinder, the loading compression plus the slips (what compresses the
+    grains):
 
     * ``work`` (weight 1): minus the excess drag work of the decision,
       ``integral (F - F0) dx / (F_scale*ell)`` over the relative advance ``x``;
@@ -108,13 +122,14 @@ class JamDragEnv(gym.Env):
     slipping ``D = dF/K``; the drag work per distance is the same for every policy
     measured (docs/agents.md).
 
-    ``info`` holds ``reward_terms``, the raw drag force ``force`` and its time
+    ``info`` is flat (plain numbers, no nested dict; ``jam_env.task.common.INFO_KEYS``): the
+    terms ``reward_<term>``, the raw drag force ``force`` and its time
     average ``mean_force`` (force units), ``K``, ``v``, ``substeps``,
     ``relative_advance`` (cells), ``work`` (``integral F dx``, force x cells),
     ``stop_displacement`` (the stop's move caused by this decision's ``K``, cells),
     ``stop_position`` (from home, cells), and the decision's engine statistics
     ``avalanche_<stat>`` (counts, sizes, slips; see
-    ``jam_env.engine.kernels_common.STAT_NAMES``).
+    ``jam_env.engine.kernels_common.STAT_NAMES``), and the episode's medium ``medium_<field>``.
 
     ## Starting State
 
@@ -128,7 +143,10 @@ class JamDragEnv(gym.Env):
 
     Truncation only by the ``TimeLimit`` of the registration
     (``max_episode_steps=1000`` decisions, 2000 time units: about 5 sawtooth cycles at
-    ``K = 1``, 50 at ``K = 10``).
+    ``K = 1``, 50 at ``K = 10``).  The limit is not part of the env itself: ``gym.make``
+    wraps it in ``TimeLimit`` (``env.unwrapped`` never truncates), and ``gym.make_vec`` gives
+    it to each ``SyncVectorEnv`` sub-env's ``TimeLimit`` or, for the native vector env, as
+    ``max_episode_steps``; both take ``max_episode_steps=N`` to change it.
     Termination only with ``terminate_on_spanning=True``: the episode ends at
     the first system-spanning avalanche.
 
@@ -137,7 +155,8 @@ class JamDragEnv(gym.Env):
     ``gym.make("JamDrag-v0", control="stiffness", scene="default", params=None,
     decision_time=2.0, history_length=16, K_range=(1, 100), v_range=(0, 2),
     max_compression_per_step=None, reward_weights=None, burn_in=3.0,
-    terminate_on_spanning=False, stop_stroke=50.0, progress="relative", render_mode=None)``
+    terminate_on_spanning=False, stop_stroke=50.0, progress="relative", render_mode=None,
+    info_keys=None)``
 
     * ``scene``: ``"default"`` (``d=1, H=100``, the paper's other parameters) or
       ``"paper_fig2a"``, ``"paper_fig2b"``, ``"paper_fig2c"``, ``"paper_fig3b_soft"``;
@@ -145,7 +164,8 @@ class JamDragEnv(gym.Env):
     * ``max_compression_per_step``: default ``(g1-g0)/(4000*k0)``;
     * ``reward_weights``: a dict with keys from ``force, slip, size, progress, work``;
     * ``stop_stroke``: the stop's half-stroke in cells (``None``: unlimited);
-    * ``progress``: ``"relative"`` or ``"medium"``.
+    * ``progress``: ``"relative"`` or ``"medium"``;
+    * ``info_keys``: the info keys to report (``None``: all of ``INFO_KEYS``; ``[]``: none).
 
     ``gym.make("JamDragFreeStop-v0")`` is the v0 task: ``stop_stroke=None``,
     ``progress="medium"``, ``reward_weights={"force": 1, "work": 0}``.
@@ -161,11 +181,12 @@ class JamDragEnv(gym.Env):
     * v0: initial version.
     """
 
-    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 30}
+    metadata = {"render_modes": served_render_modes(), "render_fps": 30}
 
-    def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, *, render_mode: str | None = None, info_keys: list[str] | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}; got {render_mode!r}")
+        self.info_keys = check_info_keys(info_keys)
         try:
             self.config = TaskConfig.from_kwargs(**kwargs)
         except TypeError as err:  # an unknown keyword: both a TypeError and a ValueError
@@ -205,7 +226,7 @@ class JamDragEnv(gym.Env):
         self._has_reset = True
         if self._renderer is not None:
             self._renderer.reset(b, 0)
-        return b.obs[0].copy(), reset_info(b, 0)
+        return b.obs[0].copy(), self._only_info_keys(reset_info(b, 0))
 
     def step(self, action):
         if not self._has_reset:
@@ -217,7 +238,10 @@ class JamDragEnv(gym.Env):
             self._renderer.record(b, 0)
             if self.render_mode == "human":
                 self.render()
-        return b.obs[0].copy(), reward, terminated, False, step_info(b, 0)
+        return b.obs[0].copy(), reward, terminated, False, self._only_info_keys(step_info(b, 0))
+
+    def _only_info_keys(self, info: dict[str, Any]) -> dict[str, Any]:
+        return info if self.info_keys is None else {key: info[key] for key in self.info_keys if key in info}
 
     def render(self):
         if self.render_mode is None:
@@ -255,6 +279,7 @@ class JamDragEnv(gym.Env):
         history (a restored env's frames start from the restored state).
         """
         return {"format": ENV_STATE_FORMAT, "version": ENV_STATE_VERSION, "render_mode": self.render_mode,
+                "info_keys": None if self.info_keys is None else list(self.info_keys),
                 "has_reset": self._has_reset, "batch": self._batch.get_state(),
                 "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
                 "np_random_seed": self._np_random_seed}
@@ -273,6 +298,9 @@ class JamDragEnv(gym.Env):
         if restored.render_mode != self.render_mode:
             raise ValueError(f"state['render_mode'] is {restored.render_mode!r}, this env's is "
                              f"{self.render_mode!r}; use JamDragEnv.from_state")
+        if restored.info_keys != self.info_keys:
+            raise ValueError(f"state['info_keys'] is {restored.info_keys!r}, this env's is {self.info_keys!r}; "
+                             "use JamDragEnv.from_state")
         spec = self.spec
         self.__dict__.update(restored.__dict__)
         self.spec = spec
@@ -283,7 +311,7 @@ class JamDragEnv(gym.Env):
         b, has_reset = read_env_state(state, ENV_STATE_FORMAT, ENV_STATE_VERSION)
         if b.num_envs != 1:
             raise ValueError("state['batch'] must hold exactly one environment")
-        env = cls(render_mode=state.get("render_mode"), **b.config.to_kwargs())
+        env = cls(render_mode=state.get("render_mode"), info_keys=state.get("info_keys"), **b.config.to_kwargs())
         env._batch = b
         env._has_reset = has_reset
         env._np_random = restore_generator(state.get("np_random"))
