@@ -15,7 +15,7 @@ one row here plus the line that writes its value (``push_history`` or ``write_ob
 from __future__ import annotations
 
 import math
-from enum import IntEnum
+from collections import namedtuple
 from typing import NamedTuple
 
 from numba import njit
@@ -41,9 +41,10 @@ LATEST_FEATURES: tuple[Feature, ...] = (
     Feature("stop", "unit", "the stop's position from home over stop_stroke (0 if the stroke is unlimited)"),
     Feature("cylinder", "unit", "the cylinder's position from home over workspace (0 if unlimited)"),
 )
-#: History channel indices (``Channel.force``, ...) and latest-feature indices (``Latest.stop``, ...).
-Channel = IntEnum("Channel", [f.name for f in HISTORY_CHANNELS], start=0)
-Latest = IntEnum("Latest", [f.name for f in LATEST_FEATURES], start=0)
+#: History channel indices (``Channel.force``, ...) and latest-feature indices (``Latest.stop``, ...): namedtuples
+#: of ints, compile-time constants for numba (which cannot index with an ``IntEnum`` before 0.60).
+Channel = namedtuple("Channel", [f.name for f in HISTORY_CHANNELS])(*range(len(HISTORY_CHANNELS)))
+Latest = namedtuple("Latest", [f.name for f in LATEST_FEATURES])(*range(len(LATEST_FEATURES)))
 N_CHANNELS = len(HISTORY_CHANNELS)
 N_LATEST = len(LATEST_FEATURES)
 #: Whether each history channel is a force (bounds [0, ceiling]) or a unit feature ([-1, 1]).

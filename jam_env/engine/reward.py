@@ -12,7 +12,7 @@ decision at the scene's velocity), forces as ``(F - F0)/F_unit`` (``observation.
 
 from __future__ import annotations
 
-from enum import IntEnum
+from collections import namedtuple
 from typing import NamedTuple
 
 from numba import njit
@@ -38,8 +38,9 @@ REWARD_TERMS: tuple[RewardTerm, ...] = (
     RewardTerm("work", 1.0, "minus the excess drag work integral (F - F0) dx over F_unit*ell, x the "
                             "relative advance"),
 )
-#: The terms' indices in ``terms`` arrays and weight vectors, in table order (``Term.slip``, ...).
-Term = IntEnum("Term", [t.name for t in REWARD_TERMS], start=0)
+#: The terms' indices in ``terms`` arrays and weight vectors, in table order (``Term.slip``, ...): a namedtuple
+#: of ints, which numba reads as compile-time constants (it cannot index with an ``IntEnum`` before 0.60).
+Term = namedtuple("Term", [t.name for t in REWARD_TERMS])(*range(len(REWARD_TERMS)))
 TERM_NAMES: tuple[str, ...] = tuple(t.name for t in REWARD_TERMS)
 N_TERMS = len(REWARD_TERMS)
 DEFAULT_WEIGHTS: tuple[float, ...] = tuple(t.weight for t in REWARD_TERMS)
