@@ -30,8 +30,10 @@ from agents.train_ppo import train  # noqa: E402
 from agents.zoo import HyperparamError, Recipe, load_hyperparams  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-# One rollout of the default hyperparameters (n_envs * n_steps).
-ROLLOUT = Recipe.load().n_envs * int(Recipe.load().ppo["n_steps"])
+#: The velocity trainings play the fixed scene (JamDrag-v0 holds the cylinder in a workspace that its K = 1
+#: cannot keep it in); one rollout of its hyperparameters (n_envs * n_steps).
+FIXED = "JamDragStroke-v0"
+ROLLOUT = Recipe.load(env_id=FIXED).n_envs * int(Recipe.load(env_id=FIXED).ppo["n_steps"])
 
 
 def test_hyperparams_are_native_yaml(tmp_path):
@@ -47,7 +49,8 @@ def test_hyperparams_are_native_yaml(tmp_path):
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("ppo")
-    result = train(out=out, timesteps=2 * ROLLOUT, control="velocity", checkpoint_every=ROLLOUT, progress=False)
+    result = train(out=out, timesteps=2 * ROLLOUT, task=FIXED, control="velocity", checkpoint_every=ROLLOUT,
+                   progress=False)
     return out, result
 
 
@@ -65,7 +68,8 @@ def test_training_writes_every_artefact(trained):
 
 def test_resume_after_kill_continues_step_count(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "agents.train_ppo", "--control", "velocity", "--timesteps", str(100 * ROLLOUT),
+    cmd = [sys.executable, "-m", "agents.train_ppo", "--task", FIXED, "--control", "velocity",
+           "--timesteps", str(100 * ROLLOUT),
            "--checkpoint-every", str(ROLLOUT), "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     state_file = out / "checkpoint" / "state.json"
@@ -80,7 +84,7 @@ def test_resume_after_kill_continues_step_count(tmp_path):
     saved = json.loads(state_file.read_text())
     start = saved["num_timesteps"]
     assert start >= ROLLOUT and not (out / "model.zip").exists()
-    result = train(out=out, timesteps=start + ROLLOUT, control="velocity", resume=True,
+    result = train(out=out, timesteps=start + ROLLOUT, task=FIXED, control="velocity", resume=True,
                    checkpoint_every=ROLLOUT, progress=False)
     assert result["num_timesteps"] == start + ROLLOUT
     assert result["segments"] == 1
@@ -137,7 +141,7 @@ def test_threshold_rule_switches_on_force():
 
 def test_tensorboard_logging_writes_training_scalars(tmp_path):
     event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
-    train(out=tmp_path, timesteps=2 * ROLLOUT, control="stiffness", tensorboard=True, progress=False)
+    train(out=tmp_path, timesteps=2 * ROLLOUT, task=FIXED, control="stiffness", tensorboard=True, progress=False)
     runs = sorted((tmp_path / "tb").iterdir())
     assert runs, "no TensorBoard run directory"
     acc = event_accumulator.EventAccumulator(str(runs[0]))
@@ -228,14 +232,15 @@ def test_results_read_as_sentences_without_repeats():
         metrics = {name: stats(1.0, 0.1) for name in ("relative_advance", "spanning_per_distance",
                                                         "slip_per_spanning", "large_per_distance", "stop_travel",
                                                         "mean_force")}
-        return {**metrics, "returns": stats(*ret), "work_per_distance": stats(*work), "setting": {}}
+        return {**metrics, "returns": stats(*ret), "work_per_distance": stats(*work), "setting": {}, "episodes": 4}
 
-    results = {"control": "stiffness", "episodes": 4, "seed": 10,
+    results = {"control": "stiffness", "episodes": 4, "seed": 10, "media": None, "strata": [0, 0, 0, 0],
+               "baselines": {},
                "controllers": {"PPO": controller((680.0, 2.0), (0.4036, 0.001)),
                                "best constant": controller((592.0, 2.0), (0.4021, 0.002)),
                                "threshold rule": controller((679.0, 2.0), (0.4100, 0.001)),
                                "oracle": controller((681.0, 2.0), (0.4038, 0.001))},
-               "ppo_share_of_oracle_gain": {"point": 0.99, "ci95": [0.97, 1.0]}}
+               "shares": {"bound": "oracle", "PPO": {"point": 0.99, "ci95": [0.97, 1.0], "episodes": 4}}}
     lines = verdict(results)
     assert lines[0] == ("PPO's return, 680.0, is higher than the best constant's, 592.0 (the 95% intervals do not "
                         "overlap); its drag work per distance, 0.4036, is not distinguishable from the best "
@@ -243,7 +248,7 @@ def test_results_read_as_sentences_without_repeats():
     assert "is lower than the threshold rule's, 0.4100" in lines[1] and lines[2].startswith("The oracle's return")
     assert all(line.endswith(".") and "(overlapping with)" not in line for line in lines) and len(lines) == 4
     text = markdown_table(results) + "\n".join(lines)
-    assert text.count("share of the oracle's gain") == 1 and "0.99 [0.97, 1.00]" in text
+    assert text.lower().count("share of the oracle's gain") == 1 and "PPO 0.99 [0.97, 1.00]" in text
     assert "4 held-out episodes (seeds 10 to 13)" in text
     body = [line for line in text.splitlines() if line.strip()]
     assert len(body) == len(set(body))

@@ -36,7 +36,10 @@ from agents.zoo import ALGOS, HYPERPARAMS_DIR, HyperparamError, load_hyperparams
 pytestmark = pytest.mark.xdist_group("ray")
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["--tasks", "JamDrag-v0", "--eval-episodes", "1", "--tune-episodes", "1", "--oracle-horizon", "1",
+#: The grids play the fixed scene: they check the machinery, and the hidden-medium task's baselines
+#: (a table of constants over its media) would cost more than the rest of the grid.
+TASK = "JamDragStroke-v0"
+TINY = ["--tasks", TASK, "--eval-episodes", "1", "--tune-episodes", "1", "--oracle-horizon", "1",
         "--timesteps", "1024"]
 
 
@@ -168,7 +171,7 @@ def _attempts(out: Path) -> dict[str, int]:
 
 def _check_doc(out: Path, algos: list[str], seeds: int) -> dict:
     doc = json.loads((out / "benchmark.json").read_text())
-    rows = doc["table"]["JamDrag-v0"]
+    rows = doc["table"][TASK]
     for algo in algos:
         row = rows[algo.upper()]
         assert row["runs"] == seeds and not row["failed"], row
@@ -207,7 +210,7 @@ def test_killed_worker_and_failed_run_then_restart_repeats_nothing(cluster, tmp_
         victim = None
         deadline = time.monotonic() + 120
         while victim is None and time.monotonic() < deadline and proc.poll() is None:
-            for marker in out.glob("runs/ppo/JamDrag-v0/seed*/attempts.jsonl"):
+            for marker in out.glob(f"runs/ppo/{TASK}/seed*/attempts.jsonl"):
                 lines = marker.read_text().splitlines()
                 if lines and not (marker.parent / "result.json").exists():
                     victim = marker.parent, json.loads(lines[-1])["pid"]
@@ -225,7 +228,7 @@ def test_killed_worker_and_failed_run_then_restart_repeats_nothing(cluster, tmp_
     assert {(f["algo"], f["seed"]) for f in doc["failed"]} == {("a2c", 0), ("a2c", 1)}
     assert all("CnnPolicy" in f["error"] or "image" in f["error"].lower() for f in doc["failed"])
     assert "| A2C | 0 |" in (out / "benchmark.md").read_text()
-    assert (out / "runs/a2c/JamDrag-v0/seed0/error.json").is_file()
+    assert (out / f"runs/a2c/{TASK}/seed0/error.json").is_file()
     killed = str(victim[0].relative_to(out))
     attempts = {k: n for k, n in _attempts(out).items() if "/ppo/" in k}
     assert attempts[killed] == 2, attempts  # retried once after the kill
@@ -238,7 +241,7 @@ def test_killed_worker_and_failed_run_then_restart_repeats_nothing(cluster, tmp_
     after = _results(out)
     assert {k: after[k] for k in before} == before and len(after) == 4
     assert {k: n for k, n in _attempts(out).items() if "/ppo/" in k} == attempts
-    assert not (out / "runs/a2c/JamDrag-v0/seed0/error.json").exists()
+    assert not (out / f"runs/a2c/{TASK}/seed0/error.json").exists()
     _check_doc(out, ["ppo", "a2c"], 2)
 
 
