@@ -15,9 +15,6 @@ from __future__ import annotations
 import functools
 import math
 import os
-import signal
-import subprocess
-import sys
 import textwrap
 import time
 import tracemalloc
@@ -27,8 +24,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from interrupt import interrupt
 
-from jam_env import DragParams, Simulator
+import jam_env
+from jam_env import DragParams, InvalidArgumentError, Simulator
 from jam_env.engine import decision
 from jam_env.engine.medium import medium_record
 from jam_env.engine.params import SCALE_RANGE
@@ -149,34 +148,12 @@ _INTERRUPT_SCRIPT = textwrap.dedent("""
 """)
 
 
-def _interrupt(script: str, *args: str) -> tuple[int, float, str]:
-    """Run ``script`` in a fresh process, SIGINT it half a second after it prints "ready";
-    returns ``(exit code, seconds from the signal to the exit, stderr)``."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    # A job started in the background of a non-interactive shell inherits SIGINT as ignored, and
-    # Python then installs no KeyboardInterrupt handler: restore it, as a terminal would have it.
-    script = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n" + script
-    proc = subprocess.Popen([sys.executable, "-c", script, *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
-        time.sleep(0.5)  # well inside the long call
-        sent = time.perf_counter()
-        proc.send_signal(signal.SIGINT)
-        code = proc.wait(timeout=60)
-        latency = time.perf_counter() - sent
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    return code, latency, proc.stderr.read()
-
-
 @pytest.mark.parametrize("engine", ["fast", "reference"])
 def test_sigint_during_a_long_advance_lands_fast_and_leaves_a_valid_state(engine, tmp_path):
     import pickle
 
     state_file = tmp_path / "state.pkl"
-    code, latency, err = _interrupt(_INTERRUPT_SCRIPT, engine, str(state_file))
+    code, latency, err = interrupt(_INTERRUPT_SCRIPT, engine, str(state_file))
     assert code == 3, err
     # A compiled call does ~1e7 resets' worth of work (well under a second on an idle machine);
     # before calls were bounded this one ran for hours.  Generous for a loaded machine.
@@ -210,12 +187,150 @@ def test_sigint_during_env_steps_lands_fast_and_leaves_a_valid_state(tmp_path):
     import pickle
 
     state_file = tmp_path / "env.pkl"
-    code, latency, err = _interrupt(_ENV_INTERRUPT_SCRIPT, str(state_file))
+    code, latency, err = interrupt(_ENV_INTERRUPT_SCRIPT, str(state_file))
     assert code == 3, err
     assert latency < 20.0  # a decision is bounded up front (MAX_RESETS_PER_DECISION); generous under load
     with open(state_file, "rb") as fh:
         restored = JamDragEnv.from_state(pickle.load(fh))
     restored.step(np.zeros(1, dtype=np.float32))
+
+
+# ---------------------------------- third pass, item 1: every long call lands
+#: Each long call below took 30 s or more in one compiled call before resets, burn-ins and decisions
+#: were split into calls of bounded work; ``setup`` runs before "ready" (kernels loaded), ``call``
+#: is what the signal interrupts, and the state the process saves on KeyboardInterrupt must load.
+_LONG_CALLS = {
+    # a reset's burn-in: about 6.4e8 resets' worth (32 s estimated) for the 100 springs
+    "reset with a long burn-in": ("env = JamDragEnv(burn_in=4e5)", "env.reset(seed=0)"),
+    # a reset of 4096 sub-environments, each with a burn-in of 120 windows (7.9e8 altogether)
+    "vector reset": ("env = JamDragVectorEnv(4096, parallel=False, burn_in=120.0)", "env.reset(seed=0)"),
+    # construction of 65536 sub-environments (Python: their random streams)
+    "vector construction": ("env = None", "env = JamDragVectorEnv(65536, parallel=False)"),
+    # a step of 24 sub-environments whose decisions at K = 100 are each 3.9e7 resets' worth
+    "vector step": ("env = JamDragVectorEnv(24, parallel=False, decision_time=5e5, history_length=1, "
+                    "start_action=-1.0, stop_stroke=None); env.reset(seed=0)", "env.step(np.ones((24, 1)))"),
+    # one decision of 7.8e7 resets' worth (about 4 s estimated)
+    "single decision": ("env = JamDragEnv(decision_time=1e6, history_length=1, start_action=-1.0, "
+                        "stop_stroke=None); env.reset(seed=0)", "env.step(np.ones(1))"),
+}
+_LONG_CALL_SCRIPT = textwrap.dedent("""
+    import pickle, sys
+    import numpy as np
+    from jam_env.task.env import JamDragEnv
+    from jam_env.task.vector import JamDragVectorEnv
+    warm = JamDragVectorEnv(2, parallel=False, history_length=1)  # load the batch kernels
+    warm.reset(seed=0)
+    warm.step(np.zeros((2, 1)))
+    exec(sys.argv[1])
+    print("ready", flush=True)
+    try:
+        exec(sys.argv[2])
+    except KeyboardInterrupt:
+        with open(sys.argv[3], "wb") as fh:
+            pickle.dump(None if env is None else env.get_state(), fh)
+        sys.exit(3)
+""")
+#: Seconds from SIGINT to the exit.  A split call returns to Python every ~1e7 resets' worth, well under
+#: a second idle; generous for the shared machine, and far below the 30 s of one unsplit call.
+SIGINT_BOUND = 10.0
+
+
+@pytest.mark.parametrize("case", sorted(_LONG_CALLS))
+def test_sigint_lands_within_every_long_call_and_leaves_a_state_that_loads(case, tmp_path):
+    import pickle
+
+    setup, call = _LONG_CALLS[case]
+    state_file = tmp_path / "state.pkl"
+    code, latency, err = interrupt(_LONG_CALL_SCRIPT, setup, call, str(state_file), delay=1.0,
+                                   timeout=SIGINT_BOUND)
+    print(f"{case}: SIGINT landed after {latency:.2f} s")
+    assert code == 3 and latency < SIGINT_BOUND, (case, code, latency, err)
+    with open(state_file, "rb") as fh:
+        state = pickle.load(fh)
+    if state is not None:
+        env = (JamDragEnv if state["format"] == "jam_env.JamDragEnv" else JamDragVectorEnv).from_state(state)
+        assert env._has_reset == ("reset" not in case)  # an interrupted reset must be done again
+
+
+def _episodes(make, n_resets: int = 2, n_steps: int = 40) -> list:
+    """Everything an env returns over a few episodes of random actions, and its final saved arrays."""
+    env = make()
+    rng = np.random.default_rng(1)
+    out = []
+    for episode in range(n_resets):
+        out.append(env.reset(seed=7 + episode))
+        for _ in range(n_steps):
+            out.append(env.step(rng.uniform(-1, 1, env.action_space.shape)))
+    state = env.get_state()
+    arrays = state["batch"]["arrays"]
+    return out + [arrays[name] for name in sorted(arrays)]
+
+
+def _flat(value) -> list:
+    """``value`` as a flat list of numbers and strings (dicts by key), for an exact comparison."""
+    if value is None:
+        return [None]
+    if isinstance(value, dict):
+        return [x for key in sorted(value) for x in [key, *_flat(value[key])]]
+    if isinstance(value, (tuple, list)):
+        return [x for item in value for x in _flat(item)]
+    array = np.asarray(value)
+    if array.dtype == object:
+        return [x for item in array.ravel() for x in _flat(item)]
+    return [array.dtype.str, array.shape, array.tobytes()]
+
+
+@pytest.mark.parametrize("kwargs", [
+    jam_env.TASK_IDS["JamDrag-v0"],  # hidden medium, sensor noise, workspace: ends episodes
+    dict(control="both", params={"d": 2, "H": 30}, history_length=4),
+    dict(params={"g0": 0.7, "g1": 0.7, "H": 30}, history_length=3),  # heap queue, every avalanche spans
+    dict(terminate_on_spanning=True, params={"H": 20}, burn_in=0.0),
+])
+@pytest.mark.parametrize("vector", [False, True])
+def test_calls_split_by_the_work_budget_give_the_unsplit_results_bit_for_bit(kwargs, vector, monkeypatch):
+    """A budget of a few resets per call splits every reset, burn-in and decision into many calls
+    (tens per reset); observations, rewards, flags, infos and the saved arrays stay the same bits."""
+    from jam_env.engine import batch, simulator
+
+    if vector:
+        def make():
+            return JamDragVectorEnv(3, max_episode_steps=15, autoreset_mode="SameStep", parallel=False, **kwargs)
+    else:
+        def make():
+            return JamDragEnv(**kwargs)
+    whole = _episodes(make)
+    continued = []
+    kernel = batch.batch_step_serial
+
+    def counting(*args):
+        continued.append(bool(np.any(args[8] == decision.MODE_CONTINUE)))
+        kernel(*args)
+
+    monkeypatch.setattr(batch, "batch_step_serial", counting)
+    monkeypatch.setattr(simulator, "WORK_PER_CALL", 20.0)
+    split = _episodes(make)
+    assert sum(continued) > 0  # resets (and decisions) were cut short and taken up again
+    assert _flat(split) == _flat(whole)
+
+
+def test_settings_whose_cost_is_absurd_are_refused_naming_the_setting_and_the_estimate():
+    import gymnasium as gym
+
+    cases = [
+        (lambda: gym.make("JamDrag-v0", burn_in=1e6), ["reset()", "burn_in=1000000.0", "about 80 s"]),
+        (lambda: gym.make("JamDragStroke-v0", params={"H": 10**7}), ["reset()", "d*H=10000000", "8.5x"]),
+        (lambda: gym.make("JamDragStroke-v0", decision_time=1.5e6), ["a decision", "decision_time (got 1500000.0)"]),
+        (lambda: gym.make_vec("JamDrag-v0", num_envs=1 << 20), ["num_envs=1048576", "reset()", "at most 77341"]),
+        (lambda: JamDragVectorEnv(20, decision_time=1e6, history_length=1, start_action=-1.0, stop_stroke=None),
+         ["num_envs=20", "a step of every sub-environment", "at most 12"]),
+    ]
+    for build, fragments in cases:
+        start = time.perf_counter()
+        with pytest.raises(InvalidArgumentError) as err:
+            build()
+        assert time.perf_counter() - start < 5.0  # refused up front, before any of the work
+        for fragment in fragments:
+            assert fragment in str(err.value), str(err.value)
 
 
 def test_splitting_advance_into_calls_keeps_records_and_forces_exact(monkeypatch):

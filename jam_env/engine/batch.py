@@ -9,12 +9,25 @@ the record ``media[e]`` and the sub-step bound ``max_du[e]`` are derived), its h
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from . import fast
-from .decision import OUT_DTYPE, OUT_LEN, batch_step, batch_step_serial, single_reset, single_step
+from . import fast, simulator
+from .decision import (
+    MODE_CONTINUE,
+    MODE_RESET,
+    MODE_SKIP,
+    MODE_STEP,
+    OUT_DTYPE,
+    OUT_LEN,
+    STAGE_DONE,
+    batch_step,
+    batch_step_serial,
+    single_reset,
+    single_step,
+)
 from .medium import medium_record
 from .memory import check_memory
 from .observation import N_CHANNELS
@@ -40,10 +53,11 @@ class DragBatch:
         # in plain Python: the readers below use them at every call).
         self.float_layout, self.int_layout = row_layouts.py_func(scene.view(np.recarray)[0])
         f_len, i_len = self.float_layout.end, self.int_layout.end
-        per_env = f_len + i_len + N_CHANNELS * config.history_length + config.obs_dim + OUT_LEN + N_TERMS + 4
-        # Refuse sizes that cannot fit before allocating.
+        per_env = f_len + i_len + N_CHANNELS * config.history_length + config.obs_dim + OUT_LEN + N_TERMS + 5
+        # Refuse sizes that cannot fit, and calls that would take minutes, before allocating.
         check_memory(8 * (num_envs * per_env + n),
                      f"a batch of num_envs={num_envs} scenes with d={p.d}, H={p.H} ({n} springs each)")
+        config.check_batch_cost(num_envs)
         self.num_envs = num_envs
         self.n_springs = n
         self.jdepth = p.spring_depths()
@@ -61,22 +75,81 @@ class DragBatch:
         self.out = np.zeros(num_envs, dtype=OUT_DTYPE)
         self.rewards = np.zeros(num_envs)
         self.terminated = np.zeros(num_envs, dtype=np.bool_)
+        #: What the last kernel call left of each sub-environment's step or reset (``decision.STAGE_*``;
+        #: ``run``); scratch between the calls of one split run, not saved.
+        self.stages = np.zeros(num_envs, dtype=np.int64)
 
     # ------------------------------------------------------------ kernels
-    def kernel_args(self, actions: np.ndarray, mode: np.ndarray, phases: np.ndarray) -> tuple:
-        """The arguments of ``batch_step``/``batch_step_serial`` for these actions, modes and phases."""
+    def kernel_args(self, actions: np.ndarray, mode: np.ndarray, phases: np.ndarray,
+                    budget: float = np.inf) -> tuple:
+        """The arguments of ``batch_step``/``batch_step_serial`` for these actions, modes (``decision.MODE_*``),
+        sawtooth phases of the resets and work budget per sub-environment (``fast.fast_run``; ``inf``: none)."""
         return (self.fbuf, self.ibuf, self.keys, self.jdepth, self.media, self.max_du, self.task, actions, mode,
-                phases, self.hist, self.obs, self.rewards, self.terms, self.out, self.terminated)
+                phases, self.hist, self.obs, self.rewards, self.terms, self.out, self.terminated, self.stages, budget)
+
+    def run(self, call: Callable[[tuple, bool], None], actions: np.ndarray, mode: np.ndarray, phases: np.ndarray,
+            work: float, comparable: bool = False) -> None:
+        """The batch call on ``mode`` (``decision.MODE_*``): one kernel call, or, when its estimated
+        work ``work`` (all its sub-environments together, in spring resets of a scene that fits in the
+        caches) is above ``simulator.WORK_PER_CALL``, the same in calls of bounded work, so that Ctrl-C
+        lands between them.
+
+        Split, the sub-environments go in groups of equal size whose work fits in a call, and a
+        sub-environment's step or reset cut short by the work budget is taken up by the next call
+        (``MODE_CONTINUE``).  ``call(args, comparable)`` runs the kernel on ``args``; ``comparable``
+        (for the one call, or the first call of each group) tells a kernel choice that it may time it.
+        The result is the one call's, bit for bit: the budget stops a sub-environment only between
+        two events (``fast.fast_run``).
+        """
+        limit = simulator.WORK_PER_CALL
+        if work <= limit:
+            call(self.kernel_args(actions, mode, phases), comparable)
+            return
+        active = np.flatnonzero(mode != MODE_SKIP)
+        groups = max(1, min(len(active), int(np.ceil(work / limit))))
+        size = int(np.ceil(len(active) / groups))
+        budget = limit / (size * simulator.cache_factor(self.n_springs))
+        part = np.full(self.num_envs, MODE_SKIP, dtype=mode.dtype)
+        for envs in np.array_split(active, groups):
+            part[envs] = mode[envs]
+            first = comparable
+            while len(envs):
+                call(self.kernel_args(actions, part, phases, budget), first)
+                part[envs] = MODE_SKIP
+                envs = envs[self.stages[envs] != STAGE_DONE]
+                part[envs] = MODE_CONTINUE
+                first = False
 
     def step_single(self, a0: float, a1: float) -> tuple[float, bool]:
-        """One decision of sub-environment 0 (the single env); returns ``(reward, terminated)``."""
-        return single_step(self.fbuf, self.ibuf, self.keys, self.jdepth, self.media, self.max_du, self.task, a0, a1,
-                           self.hist, self.obs, self.terms, self.out)
+        """One decision of sub-environment 0 (the single env); returns ``(reward, terminated)``.
+
+        One compiled call, unless the task's most expensive decision is estimated above
+        ``simulator.WORK_PER_CALL`` (``TaskConfig.step_work``): then in several (``run``), same result.
+        """
+        if self.config.step_work <= simulator.WORK_PER_CALL:
+            reward, terminated = single_step(self.fbuf, self.ibuf, self.keys, self.jdepth, self.media, self.max_du,
+                                             self.task, a0, a1, self.hist, self.obs, self.terms, self.out)
+            self.rewards[0] = reward  # as the batch kernels keep them (a saved state holds them)
+            self.terminated[0] = terminated
+            return reward, terminated
+        self._run_single(MODE_STEP, np.array([[a0, a1]]), 0.0, self.config.step_work)
+        return float(self.rewards[0]), bool(self.terminated[0])
 
     def reset_single(self, phase: float) -> None:
-        """Reset sub-environment 0 (its key and medium set beforehand) at sawtooth phase ``phase``."""
-        single_reset(self.fbuf, self.ibuf, self.keys, self.jdepth, self.media, self.max_du, self.task, phase,
-                     self.hist, self.obs, self.terms, self.out)
+        """Reset sub-environment 0 (its key and medium set beforehand) at sawtooth phase ``phase``
+        (in several compiled calls if ``TaskConfig.reset_work`` is above ``simulator.WORK_PER_CALL``)."""
+        if self.config.reset_work <= simulator.WORK_PER_CALL:
+            single_reset(self.fbuf, self.ibuf, self.keys, self.jdepth, self.media, self.max_du, self.task, phase,
+                         self.hist, self.obs, self.terms, self.out)
+            self.rewards[0] = 0.0
+            self.terminated[0] = False
+            return
+        self._run_single(MODE_RESET, np.zeros((1, 2)), phase, self.config.reset_work)
+
+    def _run_single(self, mode: int, actions: np.ndarray, phase: float, work: float) -> None:
+        """Sub-environment 0's step or reset through the serial batch kernel, split by ``run``."""
+        self.run(lambda args, _: batch_step_serial(*args), actions, np.array([mode], dtype=np.int8),
+                 np.array([phase]), work)
 
     # ------------------------------------------------------------ media
     def set_medium(self, e: int, values: Any) -> None:

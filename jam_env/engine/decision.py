@@ -12,6 +12,21 @@ The kernels read three typed records (numpy structured scalars, fields by name):
 * ``task`` (``TASK_DTYPE``): the task's settings, one per batch, built by ``TaskConfig.task_record``;
 * ``media[e]`` (``medium.MEDIUM_DTYPE``): sub-environment ``e``'s medium (``medium.medium_record``);
 * ``out[e]`` (``OUT_DTYPE``): what ``e``'s last decision did, and the holder's state it carries on.
+
+The kernels' other arguments, in their order (``DragBatch.kernel_args`` builds them): the packed
+engine rows ``fbuf``, ``ibuf`` (``rows.py``), the seed keys ``keys``, the spring depths ``jdepth``,
+the media, the sub-step bounds ``max_du[e]``, the task record (a one-element array), the actions
+``actions[e]``, what to do with each sub-environment ``mode[e]`` (``MODE_*``), the resets' sawtooth
+phases ``phases[e]``, the history channels ``hist[e]``, observations ``obs[e]``, rewards, reward
+terms ``terms[e]``, ``out``, the episode ends ``terminated[e]``, what a call left of each step or
+reset ``stages[e]`` (``STAGE_*``), and the work ``budget`` of a call per sub-environment
+(``fast.fast_run``: spring resets, ``inf`` for no limit).  ``e`` is a sub-environment's index and
+``no_i``, ``no_f`` are empty integer and float arrays (no avalanche records are kept).
+
+Long resets and decisions are split into calls of bounded work (``DragBatch.run``), so that Ctrl-C
+lands between them: a call stops a sub-environment between two events once its budget is spent and
+says in ``stages[e]`` what is left; the next call with ``MODE_CONTINUE`` takes it up.  The result is
+that of one call, bit for bit.
 """
 
 from __future__ import annotations
@@ -41,6 +56,12 @@ from .rng import normal_pair
 from .rows import env_rows
 
 CONTROL_STIFFNESS, CONTROL_VELOCITY, CONTROL_BOTH = 0, 1, 2
+#: What a batch call does with each sub-environment (``mode[e]``): nothing, a step, a reset, or going
+#: on with the step or reset that the last call's work budget cut short (``stages[e]``).
+MODE_SKIP, MODE_STEP, MODE_RESET, MODE_CONTINUE = 0, 1, 2, 3
+#: What is left of a sub-environment's step or reset after a call (``stages[e]``): nothing, the rest of
+#: the step's decision, of the reset's burn-in, or of its history decision ``j`` (``STAGE_HISTORY + j``).
+STAGE_DONE, STAGE_DECISION, STAGE_BURN_IN, STAGE_HISTORY = 0, 1, 2, 3
 
 #: The task record: name, type (and shape), meaning.  ``TaskConfig.task_record`` fills it.
 TASK_FIELDS: tuple[tuple, ...] = (
@@ -186,37 +207,52 @@ def clear_stats(stats):
     stats[STAT_FORCE_MAX] = -np.inf
 
 
-@njit(**KERNEL)
-def env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task, e, a0, a1, hist, obs, terms, out, no_i, no_f):
-    """One decision of env ``e`` (no avalanche records); returns ``(reward, terminated)``."""
-    med = media[e]
-    o = out[e]
-    springs, queue = env_rows(fbuf, ibuf, keys, jdepth, med, e)
+@njit(**INLINE_KERNEL)
+def begin_decision(task, med, springs, o, max_du, a0, a1):
+    """Start a decision at action ``(a0, a1)``: its controls through the stroke limit, the stop's move
+    and the sub-step count go into ``o`` (``K``, ``v``, ``substeps``, ``stop_*``), its statistics are
+    cleared.  Returns ``(n_substeps, dU)``."""
     K_wanted, v = controls_from_action(task, a0, a1)
     force_before = fast.state_force(springs.fstate, springs.istate, med.k_t)
     K, o.stop_displacement, o.stop_position = limit_stop_travel(task, K_wanted, o.K, o.stop_position, force_before)
-    n_sub, dU = plan_decision(task, med, max_du[e], K, v)
-    stats = o.stats  # accumulated in place: no allocation per step
-    clear_stats(stats)
-    fast.fast_run(springs, queue, med, K, dU, n_sub, fast.Recording(0, 0, no_f, False, no_i, no_i, no_f, no_i, stats))
+    n_sub, dU = plan_decision(task, med, max_du, K, v)
+    o.K = K
+    o.v = v
+    o.substeps = n_sub
+    clear_stats(o.stats)  # accumulated in place: no allocation per step
+    return n_sub, dU
+
+
+@njit(**INLINE_KERNEL)
+def run_stage(springs, queue, med, K, dU, n_steps, done, stats, budget, no_i, no_f):
+    """The ``n_steps - done`` steps left of a stage (a burn-in or a decision) within ``budget``
+    (``fast.fast_run``); returns ``(finished, work_done)``."""
+    left = n_steps - done
+    steps, _, work = fast.fast_run(springs, queue, med, K, dU, left,
+                                   fast.Recording(0, 0, no_f, False, no_i, no_i, no_f, no_i, stats), budget)
+    return steps == left, work
+
+
+@njit(**INLINE_KERNEL)
+def end_decision(task, med, springs, o, n_sub, dU, h, obs_e, terms_e):
+    """Finish a decision whose engine run is done: what it moved into ``o``, its reward terms into
+    ``terms_e``, the sensor readings into the history ``h`` and the observation ``obs_e``.
+    Returns ``(reward, terminated)``."""
+    K, v, stats = o.K, o.v, o.stats
     force_now = fast.state_force(springs.fstate, springs.istate, med.k_t)
     mean_force = stats[STAT_FORCE_SUM] / max(stats[STAT_STEPS], 1.0)
     advance = relative_advance(n_sub, dU, stats)
     work = drag_work(med.k_t, n_sub, dU, stats)
     d = Decision(K, v, n_sub, dU, mean_force, advance, work, med.n_springs, stats)
-    reward = reward_terms(d, task, terms[e])
+    reward = reward_terms(d, task, terms_e)
     o.cylinder_displacement = v * task.decision_time - advance
     o.cylinder_position += o.cylinder_displacement
     end, mean = sensor_readings(task, springs.key, med.n_springs, springs.istate[fast.I_STEP], force_now, mean_force)
-    h = hist[e]
     push_history(h, Channel.force, end)
     push_history(h, Channel.mean_force, mean)
     push_history(h, Channel.K, log_feature(K, task.K_min, task.K_max))
     push_history(h, Channel.v, linear_feature(v, task.v_min, task.v_max))
-    write_obs(task, h, o.stop_position, o.cylinder_position, obs[e])
-    o.K = K
-    o.v = v
-    o.substeps = n_sub
+    write_obs(task, h, o.stop_position, o.cylinder_position, obs_e)
     o.force = force_now
     o.mean_force = mean_force
     o.relative_advance = advance
@@ -225,51 +261,91 @@ def env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task, e, a0, a1, hist,
     return reward, spanning_end or abs(o.cylinder_position) > task.workspace
 
 
-@njit(**KERNEL)
-def env_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, e, phase, hist, obs, terms, out, no_i, no_f):
-    """Fresh springs, burn-in to the stationary state, then fill the history.
+@njit(**INLINE_KERNEL)
+def burn_in_steps(task, med, max_du, phase):
+    """Sub-steps of a reset's burn-in: ``(burn_in + phase)`` threshold windows at ``max_du`` each."""
+    return np.int64(math.ceil((task.burn_in + phase) * med.window / max_du))
 
-    Burn-in loads the springs by ``(burn_in + phase)`` threshold widths ``(g1-f0)/k0`` at the
-    finest allowed step, with the start action's ``K``; ``phase`` in [0, 1) puts the episode start
-    at a random point of the sawtooth.  The history is then filled by ``history_length``
-    decisions at the start action, so the first observation is a real force history.  The stop's
-    and the cylinder's home is where they stand after the burn-in.
+
+@njit(**KERNEL)
+def env_call(fbuf, ibuf, keys, jdepth, media, max_du, task, e, mode, stage, a0, a1, phase, hist, obs, terms, out,
+             budget, no_i, no_f):
+    """Env ``e``'s work in one kernel call: a step (``mode`` ``MODE_STEP``, action ``(a0, a1)``), a reset
+    (``MODE_RESET``, sawtooth phase ``phase``) or the rest of one (``MODE_CONTINUE``: ``stage`` is what
+    the last call returned), doing about ``budget`` work at most (``fast.fast_run``; ``inf``: all of it).
+
+    A reset gives fresh springs, a burn-in to the stationary state, then fills the history.  The
+    burn-in loads the springs by ``(burn_in + phase)`` threshold widths ``(g1-f0)/k0`` at the finest
+    allowed step, with the start action's ``K``; ``phase`` in [0, 1) puts the episode start at a
+    random point of the sawtooth.  The history is then filled by ``history_length`` decisions at the
+    start action, so the first observation is a real force history.  The stop's and the cylinder's
+    home is where they stand after the burn-in.
+
+    Returns ``(reward, terminated, stage)``: the step's reward and end (0 and False for a reset), and
+    ``STAGE_DONE`` or the stage a ``MODE_CONTINUE`` call takes up (``STAGE_*``).  The budget stops a
+    stage only between two events, so a call split by it computes what one call would, bit for bit.
     """
     med = media[e]
     o = out[e]
     springs, queue = env_rows(fbuf, ibuf, keys, jdepth, med, e)
-    fast.fast_init(springs, med)
-    K, v = controls_from_action(task, task.start_a0, task.start_a1)
-    n_burn = np.int64(math.ceil((task.burn_in + phase) * med.window / max_du[e]))
-    stats = o.stats
-    clear_stats(stats)
-    fast.fast_run(springs, queue, med, K, max_du[e], n_burn,
-                  fast.Recording(0, 0, no_f, False, no_i, no_i, no_f, no_i, stats))
-    o.K = K
-    o.stop_position = 0.0
-    o.cylinder_position = 0.0
-    for _ in range(hist.shape[2]):  # every history entry is written by these decisions
-        env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task, e, task.start_a0, task.start_a1, hist, obs,
-                     terms, out, no_i, no_f)
-    o.stop_position = 0.0  # home: where the stop and the cylinder stand once the history is filled
-    o.cylinder_position = 0.0
-    write_obs(task, hist[e], 0.0, 0.0, obs[e])
+    h = hist[e]
+    n_sub, dU = np.int64(0), 0.0
+    if mode == MODE_STEP:
+        n_sub, dU = begin_decision(task, med, springs, o, max_du[e], a0, a1)
+        stage = STAGE_DECISION
+    elif mode == MODE_RESET:
+        fast.fast_init(springs, med)
+        clear_stats(o.stats)
+        stage = STAGE_BURN_IN
+    elif stage != STAGE_BURN_IN:  # a decision goes on: its plan again (a pure function of K and v)
+        n_sub, dU = plan_decision(task, med, max_du[e], o.K, o.v)
+    left = budget
+    while True:
+        if stage == STAGE_BURN_IN:
+            K, _ = controls_from_action(task, task.start_a0, task.start_a1)
+            # The step counter starts at 0 with the fresh springs: it counts the burn-in's steps exactly.
+            finished, work = run_stage(springs, queue, med, K, max_du[e], burn_in_steps(task, med, max_du[e], phase),
+                                       springs.istate[fast.I_STEP], o.stats, left, no_i, no_f)
+            left -= work
+            if not finished:
+                return 0.0, False, stage
+            o.K = K
+            o.stop_position = 0.0
+            o.cylinder_position = 0.0
+            stage = STAGE_HISTORY
+            n_sub, dU = begin_decision(task, med, springs, o, max_du[e], task.start_a0, task.start_a1)
+        finished, work = run_stage(springs, queue, med, o.K, dU, n_sub, np.int64(o.stats[STAT_STEPS]), o.stats, left,
+                                   no_i, no_f)
+        left -= work
+        if not finished:
+            return 0.0, False, stage
+        reward, terminated = end_decision(task, med, springs, o, n_sub, dU, h, obs[e], terms[e])
+        if stage == STAGE_DECISION:
+            return reward, terminated, STAGE_DONE
+        stage += 1  # the next history decision
+        if stage - STAGE_HISTORY == h.shape[1]:  # every history entry is written by these decisions
+            o.stop_position = 0.0  # home: where the stop and the cylinder stand once the history is filled
+            o.cylinder_position = 0.0
+            write_obs(task, h, 0.0, 0.0, obs[e])
+            return 0.0, False, STAGE_DONE
+        n_sub, dU = begin_decision(task, med, springs, o, max_du[e], task.start_a0, task.start_a1)
 
 
 @njit(**KERNEL)
 def step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms,
-                  out, terminated, e, no_i, no_f):
-    """Env ``e``: ``mode[e]`` 0 leaves it, 1 steps it, 2 resets it (reward 0)."""
-    if mode[e] == 0:
+                  out, terminated, stages, budget, e, no_i, no_f):
+    """Env ``e``'s part of a batch call (``env_call``): ``mode[e]`` is ``MODE_SKIP``, ``MODE_STEP``,
+    ``MODE_RESET`` or ``MODE_CONTINUE`` (of ``stages[e]``); ``stages[e]`` becomes what is left, and the
+    reward and end are written once the step or reset is done (reward 0 for a reset)."""
+    if mode[e] == MODE_SKIP:
         return
-    if mode[e] == 2:
-        env_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, e, phases[e], hist, obs, terms, out, no_i, no_f)
-        rewards[e] = 0.0
-        terminated[e] = False
-    else:
-        a1 = actions[e, 1] if actions.shape[1] > 1 else 0.0
-        rewards[e], terminated[e] = env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task, e, actions[e, 0],
-                                                 a1, hist, obs, terms, out, no_i, no_f)
+    a1 = actions[e, 1] if actions.shape[1] > 1 else 0.0
+    reward, end, stage = env_call(fbuf, ibuf, keys, jdepth, media, max_du, task, e, np.int64(mode[e]), stages[e],
+                                  actions[e, 0], a1, phases[e], hist, obs, terms, out, budget, no_i, no_f)
+    stages[e] = stage
+    if stage == STAGE_DONE:
+        rewards[e] = reward
+        terminated[e] = end
 
 
 # The entry points below hand ``step_or_reset`` (and through it ``env_reset`` and ``env_decision``) the env
@@ -280,33 +356,36 @@ def step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, 
 
 @njit(parallel=True, **KERNEL)
 def batch_step(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms, out,
-               terminated):
-    """All envs in one compiled call, spread over numba's threads."""
+               terminated, stages, budget):
+    """All envs in one compiled call, spread over numba's threads (the arguments: ``DragBatch.kernel_args``)."""
     for i in prange(fbuf.shape[0]):
         e = np.int64(i)
         step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task[0], actions, mode, phases, hist, obs, rewards,
-                      terms, out, terminated, e, ibuf[e, 0:0], fbuf[e, 0:0])
+                      terms, out, terminated, stages, budget, e, ibuf[e, 0:0], fbuf[e, 0:0])
 
 
 @njit(**KERNEL)
 def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms,
-                      out, terminated):
+                      out, terminated, stages, budget):
     """All envs in one compiled call on the calling thread (no thread pool)."""
     for e in range(fbuf.shape[0]):
         step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task[0], actions, mode, phases, hist, obs, rewards,
-                      terms, out, terminated, e, ibuf[e, 0:0], fbuf[e, 0:0])
+                      terms, out, terminated, stages, budget, e, ibuf[e, 0:0], fbuf[e, 0:0])
 
 
 @njit(**KERNEL)
 def single_step(fbuf, ibuf, keys, jdepth, media, max_du, task, a0, a1, hist, obs, terms, out):
-    """Serial step of env 0 (the single environment)."""
+    """Serial step of env 0 (the single environment), in one call whatever its work; returns
+    ``(reward, terminated)``."""
     e = np.int64(0)
-    return env_decision(fbuf, ibuf, keys, jdepth, media, max_du, task[0], e, a0, a1, hist, obs, terms, out,
-                        ibuf[e, 0:0], fbuf[e, 0:0])
+    reward, end, _ = env_call(fbuf, ibuf, keys, jdepth, media, max_du, task[0], e, np.int64(MODE_STEP), STAGE_DONE,
+                              a0, a1, 0.0, hist, obs, terms, out, np.inf, ibuf[e, 0:0], fbuf[e, 0:0])
+    return reward, end
 
 
 @njit(**KERNEL)
 def single_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, phase, hist, obs, terms, out):
+    """Reset of env 0 (the single environment) at sawtooth phase ``phase``, in one call."""
     e = np.int64(0)
-    env_reset(fbuf, ibuf, keys, jdepth, media, max_du, task[0], e, phase, hist, obs, terms, out, ibuf[e, 0:0],
-              fbuf[e, 0:0])
+    env_call(fbuf, ibuf, keys, jdepth, media, max_du, task[0], e, np.int64(MODE_RESET), STAGE_DONE, 0.0, 0.0, phase,
+             hist, obs, terms, out, np.inf, ibuf[e, 0:0], fbuf[e, 0:0])

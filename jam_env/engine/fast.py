@@ -54,6 +54,9 @@ Springs = namedtuple("Springs", "R theta P rcount fstate istate jdepth key")
 #: Scratch of the failure queue (``failure_queue.py``), rebuilt from ``P``: the springs failed in a
 #: step, bucket heads and links (bucket queue) or heap keys and indices (heap), and ``[cursor, size]``.
 Queue = namedtuple("Queue", "failed head link hk hi q")
+#: Work of a failure step besides its resets (queue peek, cascade set-up, record), in spring resets.
+EVENT_WORK = 8.0
+
 #: What a run records: the force after every ``force_every``-th global step into
 #: ``force_out[step//force_every - force_origin - 1]`` (none if 0), one avalanche record per failure
 #: step into ``step, size, slip, depth`` if ``record``, and the statistics ``stats`` (``STAT_*``).
@@ -221,7 +224,7 @@ def _first_failure(u_anchor, load_steps, dU, target, limit):
 
 
 @njit(**KERNEL)
-def fast_run(s, qu, med, K, dU, n_steps, rec):
+def fast_run(s, qu, med, K, dU, n_steps, rec, budget):
     """Advance ``n_steps`` steps of the paper's algorithm at compression ``dU`` per step (Sec. II, eqs. 1-3).
 
     Args:
@@ -233,8 +236,13 @@ def fast_run(s, qu, med, K, dU, n_steps, rec):
         n_steps: steps to take (int64).
         rec: what to record (``Recording``); stops early, before a failure step, once ``rec.record`` is
             set and the record buffers are full.
+        budget: work allowed in this call, in spring resets (``EVENT_WORK`` more per failure step); the
+            run stops early, before a failure step, once that much is done (``inf``: no limit).
 
-    Returns ``(steps_done, records_written)``.
+    Both early stops fall between two events, where the next call takes up exactly what this one
+    would have done: a run split by them is the unsplit run bit for bit, statistics included.
+
+    Returns ``(steps_done, records_written, work_done)``.
     """
     R, P, jdepth, fstate, istate = s.R, s.P, s.jdepth, s.fstate, s.istate
     stats, force_every, force_origin, force_out = rec.stats, rec.force_every, rec.force_origin, rec.force_out
@@ -261,11 +269,12 @@ def fast_run(s, qu, med, K, dU, n_steps, rec):
     m_load = istate[I_LOAD_STEPS]
     end = step + n_steps
     n_rec = 0
+    work = 0.0
     while step < end:
         remaining = end - step
         first, first_prev = queue_peek(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q)
         m = _first_failure(u_anchor, m_load, dU, P[first], remaining)
-        if m <= remaining and rec.record and n_rec == cap:
+        if m <= remaining and (rec.record and n_rec == cap or work >= budget):
             break
         quiet = min(m - 1, remaining)
         if quiet > 0:
@@ -298,6 +307,7 @@ def fast_run(s, qu, med, K, dU, n_steps, rec):
                 p_max -= u_anchor
                 u_anchor = 0.0
                 f_anchor = fast_force_exact(R, jdepth, 0.0, med.k0, med.ambient_force)
+        work += n_reset + EVENT_WORK
         add_avalanche(stats, n_reset, slip, K, n_springs)
         add_slip_work(stats, slip, f_anchor, K)
         add_force_steps(stats, f_anchor, 0.0, 1)
@@ -311,4 +321,4 @@ def fast_run(s, qu, med, K, dU, n_steps, rec):
     fstate[F_P_MAX] = p_max
     istate[I_STEP] = step
     istate[I_LOAD_STEPS] = m_load
-    return n_steps - (end - step), n_rec
+    return n_steps - (end - step), n_rec, work

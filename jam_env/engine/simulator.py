@@ -9,6 +9,7 @@ same seed, the same avalanche sequence (see ``tests/test_engine_agreement.py``).
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 from typing import Any
 
@@ -166,7 +167,8 @@ class _FastEngine:
         return int(self.istate[fast.I_STEP])
 
     def run(self, K, dU, n_steps, rec: fast.Recording):
-        return fast.fast_run(self._springs(), self.queue, self.medium[0], K, dU, n_steps, rec)
+        steps, n_rec, _ = fast.fast_run(self._springs(), self.queue, self.medium[0], K, dU, n_steps, rec, np.inf)
+        return steps, n_rec
 
     def _u(self) -> float:
         return float(fast.state_compression(self.fstate, self.istate))
@@ -233,15 +235,26 @@ def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, 
 
 _ENGINE_CLASSES = {"fast": _FastEngine, "reference": _ReferenceEngine}
 
-#: Work (estimated spring resets, plus ``EVENT_WORK`` per failure step) of one
-#: compiled call of ``Simulator.advance``: at the measured ~20-60 ns per reset
+#: Work (estimated spring resets, plus ``fast.EVENT_WORK`` per failure step) of one
+#: compiled call of ``Simulator.advance`` and of the envs' long calls, for a scene whose
+#: springs fit in the caches (``cache_factor``): at the measured ~20-60 ns per reset
 #: about 0.2-0.6 s, so that an interrupt lands within about a second.
 WORK_PER_CALL = 1e7
-#: A failure step (queue peek, cascade set-up, record) costs about this many resets.
-EVENT_WORK = 8.0
 #: Resets per unit of loading, in units of ``N / (mean failure compression)``: the
 #: sawtooth resets about 2N springs per cycle; 4 leaves a margin.
 RESETS_PER_LOADING = 4.0
+#: Springs of a scene whose state (eight arrays of N numbers) still fits in a core's caches.
+CACHE_SPRINGS = 1e4
+#: Growth of the cost per reset per decade of springs beyond ``CACHE_SPRINGS`` (measured on
+#: d=1 scenes: 3.3x at N=1e5, 4.6x at 1e6, 6-9x at 1e7 of the cost at N <= 1e4).
+CACHE_GROWTH_PER_DECADE = 2.5
+
+
+def cache_factor(n_springs: int) -> float:
+    """How much more a reset costs in a scene of ``n_springs`` than in one that fits in the caches
+    (1 up to ``CACHE_SPRINGS``, then ``CACHE_GROWTH_PER_DECADE`` more per decade): the springs a
+    cascade touches are spread over arrays that no longer fit."""
+    return 1.0 + CACHE_GROWTH_PER_DECADE * max(0.0, math.log10(n_springs / CACHE_SPRINGS))
 
 
 def estimated_resets(params: DragParams, loading: float, n_steps: float) -> float:
@@ -259,15 +272,16 @@ def resets_per_step(params: DragParams, dU: float) -> float:
 def work_per_step(params: DragParams, dU: float, engine: str = "fast") -> float:
     """Estimated work of one step (in spring resets): resets, failure steps; O(N) sweeps for the reference."""
     resets = resets_per_step(params, dU)
-    work = resets + EVENT_WORK * min(1.0, resets)
+    work = resets + fast.EVENT_WORK * min(1.0, resets)
     if engine == "reference":  # a loading pass and at least one sweep per step, a sweep per failure wave
         work += params.n_springs * (2.0 + min(resets, float(params.n_springs)))
     return work
 
 
 def steps_per_call(params: DragParams, dU: float, engine: str = "fast") -> int:
-    """Steps per compiled call so that each call does about ``WORK_PER_CALL`` (at least 1 step)."""
-    work = work_per_step(params, dU, engine)
+    """Steps per compiled call so that each call takes about as long as ``WORK_PER_CALL`` in a scene
+    that fits in the caches (at least 1 step)."""
+    work = work_per_step(params, dU, engine) * cache_factor(params.n_springs)
     return MAX_STEPS_PER_CALL if work <= 0 else int(max(1.0, min(MAX_STEPS_PER_CALL, WORK_PER_CALL / work)))
 
 

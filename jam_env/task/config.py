@@ -15,6 +15,7 @@ chosen from the current ``K`` and ``v`` so that the compression per sub-step
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -24,7 +25,7 @@ from ..engine.decision import TASK_DTYPE
 from ..engine.observation import obs_dim
 from ..engine.params import DragParams, check_scale
 from ..engine.reward import DEFAULT_WEIGHTS, TERM_NAMES
-from ..engine.simulator import estimated_resets
+from ..engine.simulator import cache_factor, estimated_resets
 from ..errors import InvalidArgumentError, reject_unknown_kwargs
 from ..validation import check_int, check_range, check_real
 
@@ -226,6 +227,22 @@ class TaskConfig:
         width = params.theta_span if params.theta_span > 0 else params.theta_low
         return width / SUBSTEPS_PER_WINDOW
 
+    @functools.cached_property
+    def step_work(self) -> float:
+        """Estimated cost of the costliest decision (``K_max``, ``v_max``, the worst corner of the medium
+        prior), in in-cache spring resets (``decision_work``): what the envs split long calls by."""
+        K_hi, v_hi = control_bounds(self)[1::2]
+        return max(decision_work(self, p, K_hi, v_hi) for p in self.extreme_media())
+
+    @functools.cached_property
+    def reset_work(self) -> float:
+        """Estimated cost of ``reset()`` in the worst corner of the medium prior (``medium_reset_work``)."""
+        return max(medium_reset_work(self, p) for p in self.extreme_media())
+
+    def check_batch_cost(self, num_envs: int) -> None:
+        """``InvalidArgumentError`` if a batch of ``num_envs`` of this task is too costly (``check_batch_cost``)."""
+        check_batch_cost(self, num_envs)
+
     # ---------------------------------------------------------------- media
     def medium_values(self, params: DragParams) -> tuple[float, ...]:
         """The values of ``MEDIUM_FIELDS`` of a medium."""
@@ -348,15 +365,23 @@ MAX_RATIO = 1e100
 #: Largest slip of one sub-step in force units, ``K_lo*D/force_unit`` with the
 #: scene's ``K`` (the slip term squares it and sums it over up to 1e9 sub-steps).
 MAX_NORMALISED_SLIP = 1e50
-#: Refuse settings whose decision is estimated to reset more springs than this.  The
-#: estimate runs 1.6-1.7x above the resets counted (d=1, H=100 or 1000, K=100, 2e4-1e5
-#: time units per decision), and a decision costs about 75 ns per counted reset: the
-#: bound is about 5 s per decision.
+#: Refuse settings whose decision is estimated to cost more than this many spring resets of a scene
+#: that fits in the caches (``decision_work``).  The estimate runs 1.6-1.7x above the resets counted
+#: (d=1, H=100 or 1000, K=1 to 100, 1e4-1e5 time units per decision; up to 14x at K=1e4), and a
+#: decision costs about 50 ns per estimated reset on the loaded 2-core machine: the bound is about 5 s.
 MAX_RESETS_PER_DECISION = 1e8
-#: Same for ``reset()``: burn-in plus ``history_length`` decisions at the start action (about 45 s).
+#: Same for ``reset()`` (about 50 s): burn-in plus ``history_length`` decisions at the start action; and
+#: for one call of a batch of sub-environments (a reset of every one, or a step at the costliest action).
 MAX_RESETS_PER_RESET = 1e9
-#: Cost per estimated reset used in the messages (an upper figure).
+#: Cost per estimated reset used in the messages (an upper figure for a scene that fits in the caches;
+#: larger scenes cost ``simulator.cache_factor`` times more).
 NS_PER_RESET = 50.0
+#: A burn-in costs about twice as much per estimated reset as a decision (69-110 ns measured against
+#: 50-55 ns): its steps are the finest allowed and its avalanches small, so the failure steps dominate.
+BURN_IN_COST = 2.0
+#: What the vector env's ``reset`` does in Python per sub-environment (its key, phase and medium from its
+#: own generator: about 200 µs with a medium prior), in spring resets.
+RESET_OVERHEAD = 4000.0
 #: Largest number of burn-in sub-steps (the count is an int64 in the kernels).
 MAX_BURN_IN_STEPS = 2**62
 
@@ -388,6 +413,46 @@ def decision_resets(config: TaskConfig, params: DragParams, K: float, v: float) 
     loading = loading_per_decision(config, params, K, v)
     n_sub = max(1.0, math.ceil(loading / config.max_compression_for(params)))
     return estimated_resets(params, loading, n_sub)
+
+
+def seconds(work: float) -> float:
+    """Estimated seconds of ``work`` in-cache resets (``NS_PER_RESET`` each)."""
+    return work * NS_PER_RESET * 1e-9
+
+
+def decision_work(config: TaskConfig, params: DragParams, K: float, v: float) -> float:
+    """Estimated cost of one decision at ``(K, v)`` in the medium ``params``, in in-cache resets:
+    ``decision_resets`` times ``simulator.cache_factor`` of its springs."""
+    return decision_resets(config, params, K, v) * cache_factor(params.n_springs)
+
+
+def medium_reset_work(config: TaskConfig, params: DragParams) -> float:
+    """Estimated cost of ``reset()`` in the medium ``params`` (in-cache resets): the burn-in over
+    ``burn_in + 1`` windows at the start ``K`` (``BURN_IN_COST`` per estimated reset), then
+    ``history_length`` decisions at the start action."""
+    K_start, v_start = start_controls(config)
+    window = params.theta_low + params.theta_span
+    burn = BURN_IN_COST * estimated_resets(params, (config.burn_in + 1.0) * window, math.inf)
+    burn *= cache_factor(params.n_springs)
+    return burn + config.history_length * decision_work(config, params, K_start, v_start)
+
+
+def check_batch_cost(config: TaskConfig, num_envs: int) -> None:
+    """``InvalidArgumentError`` naming ``num_envs`` if one call of that many sub-environments, a reset
+    of every one (``reset_work`` plus ``RESET_OVERHEAD`` each) or a step of every one at the costliest
+    action (``step_work`` each), is estimated above ``MAX_RESETS_PER_RESET``.  One sub-environment is
+    bounded by ``check_decision_cost`` already."""
+    if num_envs == 1:
+        return
+    for what, each in (("a reset() of every sub-environment", config.reset_work + RESET_OVERHEAD),
+                       ("a step of every sub-environment at the costliest action", config.step_work)):
+        total = num_envs * each
+        if not total <= MAX_RESETS_PER_RESET:
+            raise InvalidArgumentError(
+                f"num_envs={num_envs}: {what} is estimated to cost {total:.3g} spring resets (about "
+                f"{seconds(total):.3g} s at {NS_PER_RESET:g} ns each, {each:.3g} per sub-environment), more than "
+                f"{MAX_RESETS_PER_RESET:.0e}; use at most {max(1, int(MAX_RESETS_PER_RESET // each))} "
+                f"sub-environments or cheaper task settings")
 
 
 def check_derived_scales(config: TaskConfig, params: DragParams) -> None:
@@ -423,8 +488,9 @@ def check_decision_cost(config: TaskConfig, params: DragParams) -> None:
     * The largest compression of one decision, ``K_max*v_max*decision_time/(k_t+K_max)``
       (eq. 3: ``/k_t``), divided by the sub-step bound must be at most ``max_substeps``:
       otherwise ``plan_decision`` would cap the sub-steps and ``dU`` would exceed the bound.
-    * The estimated spring resets of the most expensive decision must be at most
-      ``MAX_RESETS_PER_DECISION``, and those of ``reset()`` at most ``MAX_RESETS_PER_RESET``.
+    * The estimated cost of the most expensive decision (``decision_work``: the estimated spring
+      resets times ``simulator.cache_factor``) must be at most ``MAX_RESETS_PER_DECISION``, and that
+      of ``reset()`` (``medium_reset_work``) at most ``MAX_RESETS_PER_RESET``.
     """
     p = params
     K_lo, K_hi, v_lo, v_hi = control_bounds(config)
@@ -440,23 +506,21 @@ def check_decision_cost(config: TaskConfig, params: DragParams) -> None:
             f"max_substeps={config.max_substeps}; lower decision_time, K_range[1] or v_range[1], or raise "
             f"max_compression_per_step (default (g1-g0)/k0/{SUBSTEPS_PER_WINDOW:g})")
     resets = decision_resets(config, p, K_hi, v_hi)
-    if not resets <= MAX_RESETS_PER_DECISION:
+    work = decision_work(config, p, K_hi, v_hi)
+    if not work <= MAX_RESETS_PER_DECISION:
         raise InvalidArgumentError(
             f"a decision at K_max={K_hi!r}, v_max={v_hi!r} (k0={p.k0!r}) is estimated to reset {resets:.3g} springs "
-            f"(about {resets * NS_PER_RESET * 1e-9:.3g} s at {NS_PER_RESET:g} ns each), more than "
-            f"{MAX_RESETS_PER_DECISION:.0e}; lower decision_time (got {config.decision_time!r}), K_range[1], "
-            f"v_range[1] or the number of springs d*H={p.n_springs}")
-    # reset(): burn-in over (burn_in + 1) windows at the start K, then history_length decisions.
-    K_start, v_start = start_controls(config)
-    window = p.theta_low + p.theta_span
-    burn = estimated_resets(p, (config.burn_in + 1.0) * window, math.inf)
-    resets = burn + config.history_length * decision_resets(config, p, K_start, v_start)
-    if not resets <= MAX_RESETS_PER_RESET:
+            f"(about {seconds(work):.3g} s at {NS_PER_RESET * cache_factor(p.n_springs):.3g} ns each in "
+            f"d*H={p.n_springs} springs), more than {MAX_RESETS_PER_DECISION:.0e} of a scene that fits in the "
+            f"caches; lower decision_time (got {config.decision_time!r}), K_range[1], v_range[1] or d*H")
+    work = medium_reset_work(config, p)
+    if not work <= MAX_RESETS_PER_RESET:
         raise InvalidArgumentError(
             f"reset() (burn_in={config.burn_in!r} widths, then history_length={config.history_length} "
-            f"decisions at the start action) is estimated to reset {resets:.3g} springs (about "
-            f"{resets * NS_PER_RESET * 1e-9:.3g} s), more than {MAX_RESETS_PER_RESET:.0e}; lower burn_in, "
-            f"history_length, decision_time or d*H={p.n_springs}")
+            f"decisions at the start action) is estimated to cost {work:.3g} spring resets of a scene that fits "
+            f"in the caches (about {seconds(work):.3g} s; d*H={p.n_springs} springs cost "
+            f"{cache_factor(p.n_springs):.3g}x as much each), more than {MAX_RESETS_PER_RESET:.0e}; lower burn_in, "
+            f"history_length, decision_time or d*H")
 
 
 def check_workspace(config: TaskConfig) -> None:

@@ -201,6 +201,7 @@ class JamDragEnv(gym.Env):
         medium = fixed if fixed is not None else self.config.draw_medium(self.np_random)
         if medium is not None:
             b.set_medium(0, medium)
+        self._has_reset = False  # until the reset is done: Ctrl-C part-way leaves the env to be reset again
         b.reset_single(phase)
         self._has_reset = True
         if self._renderer is not None:

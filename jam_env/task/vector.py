@@ -12,6 +12,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from ..engine import batch
+from ..engine.decision import MODE_RESET, MODE_SKIP, MODE_STEP
 from ..engine.rng import seed_key
 from ..engine.state import MAX_COUNTER, read_env_state
 from ..errors import InvalidArgumentError
@@ -37,7 +38,6 @@ from .kernel_choice import (
     usable_threads,
 )
 
-MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
 #: Keyword arguments of the vector env that are not task settings (``TaskConfig``).
 VECTOR_ONLY_KWARGS = ("parallel", "autoreset_mode")
 VECTOR_STATE_FORMAT = "jam_env.JamDragVectorEnv"
@@ -107,10 +107,10 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         self._kernel = choose_kernel(self.parallel, self.num_envs)
         self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
+        self._batch = batch.DragBatch(self.config, self.num_envs)  # first: it refuses a batch too large or costly
         self.single_action_space, self.single_observation_space = make_spaces(self.config)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self._batch = batch.DragBatch(self.config, self.num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
@@ -121,6 +121,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         # because numba compiles a separate kernel for read-only arrays.
         self._step_modes = np.full(self.num_envs, MODE_STEP, dtype=np.int8)
         self._zero_phases = np.zeros(self.num_envs)
+        self._plain_step_work = self.num_envs * self.config.step_work  # estimated, at the costliest action
         self._all_envs = np.ones(self.num_envs, dtype=np.bool_)
         self._no_envs = np.zeros(self.num_envs, dtype=np.bool_)
         for constant in (self._all_envs, self._no_envs):
@@ -151,7 +152,11 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
+        try:
+            self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
+        except BaseException:  # Ctrl-C part-way: some sub-environments are half reset
+            self._has_reset = False
+            raise
         self._elapsed[mask] = 0
         self._autoreset = self._autoreset & ~mask
         self._has_reset = True
@@ -330,16 +335,21 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 medium = fixed_medium if fixed_medium is not None else self.config.draw_medium(rng)
                 if medium is not None:
                     b.set_medium(e, medium)
-        args = b.kernel_args(actions, mode, phases)
-        if isinstance(self._kernel, AdaptiveKernel):
-            self._kernel(*args, comparable=plain_step)  # only plain steps are timed: a reset costs many steps
-        else:
-            self._kernel(*args)
+        work = self._plain_step_work if plain_step else (
+            len(reset_envs) * self.config.reset_work + np.count_nonzero(mode == MODE_STEP) * self.config.step_work)
+        b.run(self._call_kernel, actions, mode, phases, work, comparable=plain_step)  # split if long
         if self._renderers is not None:
             for e in reset_envs:
                 self._renderers[e].reset(b, e)
             for e in np.flatnonzero(mode == MODE_STEP):
                 self._renderers[e].record(b, e)
+
+    def _call_kernel(self, args: tuple, comparable: bool) -> None:
+        """One batch-kernel call; ``comparable`` calls (plain steps) may be timed by the kernel choice."""
+        if isinstance(self._kernel, AdaptiveKernel):
+            self._kernel(*args, comparable=comparable)  # a reset costs many steps' work: not timed
+        else:
+            self._kernel(*args)
 
     def _infos(self, mask: np.ndarray) -> dict[str, np.ndarray]:
         # Every value is a row of one fresh array (the info table, transposed) and every mask a row of
