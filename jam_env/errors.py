@@ -4,6 +4,11 @@ Gymnasium's own environments (and tools built on them, such as TorchRL's ``GymEn
 which retries without ``frameskip``) expect ``TypeError`` for an unknown keyword
 argument; jam_env documents ``ValueError`` for every invalid argument.
 ``InvalidArgumentError`` is both, so either ``except`` clause catches it.
+
+It is raised for every argument jam_env refuses: an unknown keyword, a wrong type, a value
+out of range, a combination of settings whose derived scales overflow, or whose estimated
+cost (time or memory) is too high; the message names the argument.  A saved state that
+cannot be restored raises a plain ``ValueError`` naming the field.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 class InvalidArgumentError(TypeError, ValueError):
-    """An unknown keyword argument, or an argument of the wrong type."""
+    """An invalid argument: unknown keyword, wrong type, out of range or too costly (named in the message)."""
 
 
 def unexpected_keyword(owner: str, names: Any) -> InvalidArgumentError:

@@ -115,3 +115,59 @@ def test_wrong_action_shapes_are_refused():
     single.step(np.zeros(3))  # a 1-d array for (n, 1) is unambiguous
     with pytest.raises(ValueError, match="shape"):
         single.step(np.zeros((1, 3)))
+
+
+def test_set_attr_checks_values_as_the_constructor_and_refuses_fixed_settings():
+    """``set_attr`` took ``max_episode_steps=-5`` (every step then ended an episode), ``autoreset_mode="bogus"``
+    and ``num_envs=0`` silently; now a bad value is refused by name and a fixed setting cannot be set."""
+    from jam_env import InvalidArgumentError
+
+    adapter = JamDragSB3VecEnv(N_ENVS, max_episode_steps=MAX_STEPS, seed=0, **SHORT)
+    adapter.reset()
+    for value in (-5, 0, True, 2.5, "7", 1 << 63):
+        with pytest.raises(InvalidArgumentError, match="max_episode_steps"):
+            adapter.set_attr("max_episode_steps", value)
+    assert adapter.venv.max_episode_steps == MAX_STEPS
+    for name, value in (("autoreset_mode", "bogus"), ("autoreset_mode", "SameStep"), ("num_envs", 0),
+                        ("num_envs", 5), ("parallel", "x"), ("render_mode", "rgb_array"), ("config", None),
+                        ("colour", "red")):
+        with pytest.raises(AttributeError, match=f"'{name}' of a JamDrag sub-environment cannot be set"):
+            adapter.set_attr(name, value)
+    assert (adapter.num_envs, adapter.venv.num_envs, adapter.venv.autoreset_mode.value) == (N_ENVS, N_ENVS,
+                                                                                            "SameStep")
+    with pytest.raises(InvalidArgumentError, match="np_random must be a numpy Generator"):
+        adapter.set_attr("np_random", 3, indices=[1])
+    adapter.set_attr("max_episode_steps", None)  # as the constructor: the registered limit
+    assert adapter.venv.max_episode_steps == jam_env.MAX_EPISODE_STEPS
+    # the native vector env checks its own settings the same way
+    with pytest.raises(InvalidArgumentError, match="max_episode_steps"):
+        adapter.venv.max_episode_steps = -5
+    with pytest.raises(AttributeError):
+        adapter.venv.num_envs = 0
+
+
+def test_an_index_out_of_range_is_refused_by_name_and_changes_nothing():
+    """``get_attr("render_mode", indices=[9])`` on 3 sub-environments gave ``[None]`` and ``env_method("reset",
+    indices=[9])`` a raw IndexError; negative indices count from the end, as in ``DummyVecEnv``."""
+    from jam_env import InvalidArgumentError
+
+    adapter, dummy = make_pair()
+    adapter.reset()
+    dummy.reset()
+    before = adapter.venv.get_state()
+    calls = [lambda i: adapter.get_attr("render_mode", indices=i), lambda i: adapter.get_attr("force", indices=i),
+             lambda i: adapter.env_method("reset", indices=i), lambda i: adapter.env_method("compression", indices=i),
+             lambda i: adapter.set_attr("np_random", np.random.default_rng(0), indices=i),
+             lambda i: adapter.env_is_wrapped(gym.Wrapper, indices=i)]
+    for call in calls:
+        for bad, fragment in (([9], "indices: 9 is out of range for 3"), (3, "indices: 3 is out of range"),
+                              ([0, -4], "indices: -4 is out of range"), ([True], "indices must be ints"),
+                              ([0.0], "indices must be ints"), (1.5, "indices must be None, an int or ints")):
+            with pytest.raises(InvalidArgumentError, match=fragment):
+                call(bad)
+    after = adapter.venv.get_state()
+    np.testing.assert_array_equal(after["batch"]["arrays"]["fbuf"], before["batch"]["arrays"]["fbuf"])
+    assert after["np_random"] == before["np_random"]
+    assert adapter.get_attr("force", indices=[-1]) == dummy.get_attr("force", indices=[-1])
+    np.testing.assert_array_equal(adapter.env_method("compression", indices=-3)[0],
+                                  adapter.env_method("compression", indices=np.int64(0))[0])

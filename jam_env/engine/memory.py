@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+from ..errors import InvalidArgumentError
+
 
 def physical_memory() -> int | None:
     """Bytes of physical memory of this machine, or ``None`` if the OS does not say."""
@@ -15,8 +17,9 @@ def physical_memory() -> int | None:
 
 
 def check_memory(nbytes: float, what: str, hint: str = "use fewer or smaller scenes") -> None:
-    """``ValueError`` if allocating ``nbytes`` for ``what`` cannot fit in physical memory."""
+    """``InvalidArgumentError`` (a ``ValueError``) if allocating ``nbytes`` for ``what`` cannot fit in
+    physical memory."""
     total = physical_memory()
     if total is not None and nbytes > total:
-        raise ValueError(f"{what} needs {nbytes:.3g} bytes ({nbytes / 2**30:.3g} GiB), more than the "
+        raise InvalidArgumentError(f"{what} needs {nbytes:.3g} bytes ({nbytes / 2**30:.3g} GiB), more than the "
                          f"{total / 2**30:.3g} GiB of physical memory; {hint}")

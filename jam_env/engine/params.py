@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidArgumentError
 from ..validation import check_int, check_real
 from .kernels_common import loading_compression
 
@@ -36,7 +37,7 @@ def check_scale(description: str, value: float, names: str, *, low: float = SCAL
                 high: float = SCALE_RANGE[1]) -> float:
     """``ValueError`` unless ``low <= value <= high`` (and finite); names the parameters involved."""
     if not (math.isfinite(value) and low <= value <= high):
-        raise ValueError(f"{description} must lie in [{low:g}, {high:g}]; got {value!r} from {names}")
+        raise InvalidArgumentError(f"{description} must lie in [{low:g}, {high:g}]; got {value!r} from {names}")
     return value
 
 
@@ -90,14 +91,14 @@ class DragParams:
         set_(self, "d", check_int("d", self.d, 1, MAX_SPRINGS))
         set_(self, "H", check_int("H", self.H, 1, MAX_SPRINGS))
         if self.d * self.H > MAX_SPRINGS:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"d*H (the number of springs) must be at most {MAX_SPRINGS}; got {self.d * self.H}"
             )
         set_(self, "f0", check_real("f0", self.f0, 0.0, 1e12, low_open=False))
         set_(self, "g0", check_real("g0", self.g0, self.f0, 1e12, low_open=False))
         set_(self, "g1", check_real("g1", self.g1, self.g0, 1e12, low_open=False))
         if not self.g1 > self.f0:
-            raise ValueError(
+            raise InvalidArgumentError(
                 f"g1 must be greater than f0 (springs need positive strength); "
                 f"got g1={self.g1!r}, f0={self.f0!r}"
             )
@@ -106,7 +107,7 @@ class DragParams:
         set_(self, "v", check_real("v", self.v, 0.0, 1e15, low_open=False))
         set_(self, "dt", check_real("dt", self.dt, 0.0, 1e15, low_open=True))
         if not isinstance(self.exact, bool):
-            raise ValueError(f"exact must be a bool (True: eqs. 1-2, False: eq. 3); got {self.exact!r}")
+            raise InvalidArgumentError(f"exact must be a bool (True: eqs. 1-2, False: eq. 3); got {self.exact!r}")
         self.check_derived()
 
     def check_derived(self, K: float | None = None, v: float | None = None, dt: float | None = None) -> None:
@@ -129,7 +130,7 @@ class DragParams:
                     f"g1={self.g1!r}, f0={self.f0!r}, d={self.d}, H={self.H}, K={K!r}")
         dU = self.compression_per_step(K, v, dt)
         if v > 0 and not dU >= MIN_COMPRESSION_PER_STEP:
-            raise ValueError(f"the compression per step K*v*dt/(k_t+K) (eq. 3: /k_t) must be 0 (v = 0) or at "
+            raise InvalidArgumentError(f"the compression per step K*v*dt/(k_t+K) (eq. 3: /k_t) must be 0 (v = 0) or at "
                              f"least {MIN_COMPRESSION_PER_STEP:g}; got {dU!r} from K={K!r}, v={v!r}, dt={dt!r}, "
                              f"k_t={self.k_t!r}")
 
@@ -139,14 +140,14 @@ class DragParams:
         """The paper's Fig. 2 parameters: ``f0=g0=0.5, g1=0.7, K=k0=v=dt=1``, ``d=1, H=1000``."""
         unknown = set(overrides) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
-            raise ValueError(f"unknown DragParams field(s): {sorted(unknown)}")
+            raise InvalidArgumentError(f"unknown DragParams field(s): {sorted(unknown)}")
         return cls(**overrides)
 
     def replace(self, **changes: Any) -> DragParams:
         """A validated copy with ``changes`` applied."""
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
-            raise ValueError(f"unknown DragParams field(s): {sorted(unknown)}")
+            raise InvalidArgumentError(f"unknown DragParams field(s): {sorted(unknown)}")
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidArgumentError
 from ..validation import check_int, check_real
 from . import fast, reference
 from .failure_queue import Q_LEN
@@ -306,13 +307,13 @@ def _array_shapes(engine: str, n: int) -> dict[str, tuple[int, ...]]:
 
 def _check_seed(seed: Any) -> int:
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= int(seed) < 2**64:
-        raise ValueError(f"seed must be an integer in [0, 2**64 - 1]; got {seed!r}")
+        raise InvalidArgumentError(f"seed must be an integer in [0, 2**64 - 1]; got {seed!r}")
     return int(seed)
 
 
 def _check_engine(engine: Any) -> str:
     if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {ENGINES}; got {engine!r}")
+        raise InvalidArgumentError(f"engine must be one of {ENGINES}; got {engine!r}")
     return engine
 
 
@@ -332,7 +333,7 @@ class Simulator:
 
     def __init__(self, params: DragParams, seed: int = 0, engine: str = "fast") -> None:
         if not isinstance(params, DragParams):
-            raise ValueError(f"params must be a DragParams; got {type(params).__name__}")
+            raise InvalidArgumentError(f"params must be a DragParams; got {type(params).__name__}")
         self.params = params
         self.seed = _check_seed(seed)
         self.engine = _check_engine(engine)
@@ -404,10 +405,10 @@ class Simulator:
         n_steps = check_int("n_steps", n_steps, 0, MAX_STEPS_PER_CALL)
         force_every = check_int("force_every", force_every, 0, MAX_STEPS_PER_CALL)
         if self.step_count + n_steps + force_every > MAX_STEP_COUNT:  # int64 in the kernels
-            raise ValueError(f"n_steps: the step count {self.step_count} + n_steps {n_steps} "
+            raise InvalidArgumentError(f"n_steps: the step count {self.step_count} + n_steps {n_steps} "
                              f"(+ force_every {force_every}) must be at most {MAX_STEP_COUNT}")
         if not isinstance(record_avalanches, bool):
-            raise ValueError(f"record_avalanches must be a bool; got {record_avalanches!r}")
+            raise InvalidArgumentError(f"record_avalanches must be a bool; got {record_avalanches!r}")
         start = self.step_count
         force_origin = start // force_every if force_every else 0
         n_force = (start + n_steps) // force_every - force_origin if force_every else 0

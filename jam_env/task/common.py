@@ -68,7 +68,7 @@ def make_spaces(config: TaskConfig) -> tuple[spaces.Box, spaces.Box]:
 
 
 def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
-    """The action as float64 of ``shape``; ``ValueError`` for NaN/inf or a wrong shape/dtype.
+    """The action as float64 of ``shape``; ``InvalidArgumentError`` for NaN/inf or a wrong shape/dtype.
 
     Any real dtype is accepted (and cast to float64).  Besides the exact ``shape``, only
     the unambiguous spellings of a one-dimensional control are accepted: a scalar for
@@ -85,16 +85,16 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
                 return array if array.flags.writeable else array.copy()
     array = np.asarray(action)
     if array.dtype.kind not in "fiu" or array.dtype == np.bool_:
-        raise ValueError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
+        raise InvalidArgumentError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
     if array.shape != shape:
         if (shape == (1,) and array.ndim == 0) or (len(shape) == 2 and shape[1] == 1
                                                   and array.shape == shape[:1]):
             array = array.reshape(shape)
         else:
-            raise ValueError(f"{name} must have shape {shape}; got {array.shape}")
+            raise InvalidArgumentError(f"{name} must have shape {shape}; got {array.shape}")
     array = np.ascontiguousarray(array, dtype=np.float64)
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite (NaN and inf are refused); got {array!r}")
+        raise InvalidArgumentError(f"{name} must be finite (NaN and inf are refused); got {array!r}")
     # One compiled kernel for every input: numba specialises on layout and on read-only arrays.
     return array if array.flags.writeable else array.copy()
 
@@ -103,19 +103,19 @@ _FAST_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 def check_seed(seed: Any, name: str = "seed") -> int | None:
-    """``seed`` as a non-negative int or None; ``ValueError`` naming ``name`` otherwise (bools refused)."""
+    """``seed`` as a non-negative int or None; ``InvalidArgumentError`` naming ``name`` otherwise (bools refused)."""
     if seed is None:
         return None
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
         raise InvalidArgumentError(f"{name} must be None or a non-negative int; got {seed!r} of type "
                                    f"{type(seed).__name__}")
     if seed < 0:
-        raise ValueError(f"{name} must be None or a non-negative int; got {seed!r}")
+        raise InvalidArgumentError(f"{name} must be None or a non-negative int; got {seed!r}")
     return int(seed)
 
 
 def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]:
-    """``options`` as a dict (None: empty); ``ValueError`` for another type or unknown keys."""
+    """``options`` as a dict (None: empty); ``InvalidArgumentError`` for another type or unknown keys."""
     if options is None:
         return {}
     if not isinstance(options, dict):
@@ -123,7 +123,7 @@ def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]
                                    f"{type(options).__name__}")
     unknown = [key for key in options if key not in allowed]
     if unknown:
-        raise ValueError(f"options has unknown keys {unknown!r}; allowed: {list(allowed)}")
+        raise InvalidArgumentError(f"options has unknown keys {unknown!r}; allowed: {list(allowed)}")
     return options
 
 

@@ -165,7 +165,7 @@ class JamDragEnv(gym.Env):
 
     def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}; got {render_mode!r}")
+            raise InvalidArgumentError(f"render_mode must be None or one of {RENDER_MODES}; got {render_mode!r}")
         try:
             self.config = TaskConfig.from_kwargs(**kwargs)
         except TypeError as err:  # an unknown keyword: both a TypeError and a ValueError

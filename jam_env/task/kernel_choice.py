@@ -29,6 +29,8 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+from ..errors import InvalidArgumentError
+
 #: Below this many sub-environments ``"auto"`` always runs the serial kernel: a parallel step's fork
 #: and join (~10 µs) then costs about as much as the work it spreads (~1 µs per env).
 MIN_PARALLEL_ENVS = 16
@@ -65,12 +67,12 @@ def threads_allowed() -> bool:
 
 
 def check_parallel(parallel: Any) -> bool | str:
-    """``parallel`` as ``True``, ``False`` or ``"auto"``; ``ValueError`` naming it otherwise."""
+    """``parallel`` as ``True``, ``False`` or ``"auto"``; ``InvalidArgumentError`` naming it otherwise."""
     if isinstance(parallel, bool):
         return parallel
     if isinstance(parallel, str) and parallel == "auto":
         return "auto"
-    raise ValueError(f"parallel must be True, False or 'auto'; got {parallel!r}")
+    raise InvalidArgumentError(f"parallel must be True, False or 'auto'; got {parallel!r}")
 
 
 def usable_threads() -> int:

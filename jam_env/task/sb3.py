@@ -16,17 +16,22 @@ has its own value, and refuses what it cannot honour:
   (the single-env spaces) per sub-environment; the shared settings ``config`` and
   ``render_mode`` (the same value for every index); anything else (e.g.
   ``num_envs``, which a single env does not have) raises ``AttributeError``;
-* ``set_attr``: ``np_random`` per sub-environment; any other attribute is shared by
-  the whole native vector env and can only be set for all indices (a subset raises
-  ``ValueError``); the per-env read-only values above raise ``AttributeError``;
+* ``set_attr``: ``np_random`` (a numpy ``Generator``) per sub-environment, and
+  ``max_episode_steps``, shared by the whole native vector env, for all indices at once (a subset
+  raises ``ValueError``), checked as the constructor checks it; anything else raises
+  ``AttributeError`` (the other settings are fixed at construction);
 * ``env_method``: ``reset`` (only the given sub-environments, through the vector
   env's ``reset_mask``; returns ``(obs, info)`` per index like ``gym.Env.reset``),
   ``compression`` and ``render``; each call reaches the vector env once, whatever
   the number of indices.  Other methods raise ``AttributeError``.
+
+Indices are ints (a negative one counts from the end, as in a list); one outside the
+sub-environments raises ``InvalidArgumentError`` naming it, before anything changes.
 """
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numpy as np
@@ -41,8 +46,8 @@ except ImportError:
     raise
 
 from ..errors import InvalidArgumentError, unexpected_keyword
-from .common import RESET_INFO_KEYS, check_options
-from .vector import JamDragVectorEnv
+from .common import RESET_INFO_KEYS, check_options, check_seed
+from .vector import JamDragVectorEnv, check_episode_limit
 
 #: Attributes with one value per sub-environment: ``name -> (vector env, index) -> value``.
 PER_ENV_ATTRS = {
@@ -53,6 +58,8 @@ PER_ENV_ATTRS = {
 }
 #: Attributes of the whole native vector env that a single env has too (same value per index).
 SHARED_ATTRS = ("config", "render_mode")
+#: Attributes of the whole native vector env that ``set_attr`` may change (for every index at once).
+SETTABLE_ATTRS = ("max_episode_steps",)
 PER_ENV_METHODS = ("reset", "compression", "render")
 
 
@@ -73,11 +80,8 @@ class JamDragSB3VecEnv(VecEnv):
         if "autoreset_mode" in kwargs:
             raise InvalidArgumentError("JamDragSB3VecEnv() got an unexpected keyword argument 'autoreset_mode' "
                                        "(SB3 uses same-step autoreset)")
-        if max_episode_steps is None:
-            from .. import MAX_EPISODE_STEPS
-
-            max_episode_steps = MAX_EPISODE_STEPS
-        self.venv = JamDragVectorEnv(num_envs, max_episode_steps=max_episode_steps,
+        seed = check_seed(seed)
+        self.venv = JamDragVectorEnv(num_envs, max_episode_steps=_episode_limit(max_episode_steps),
                                      autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: np.ndarray | None = None
@@ -85,9 +89,14 @@ class JamDragSB3VecEnv(VecEnv):
         if seed is not None:
             self.seed(seed)
 
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Seed sub-environment ``e`` with ``seed + e`` at the next ``reset`` (``VecEnv.seed``); the seed is
+        checked now (``InvalidArgumentError``)."""
+        return super().seed(check_seed(seed))
+
     def reset(self) -> np.ndarray:
         if any(self._options):
-            raise ValueError(f"JamDragSB3VecEnv has no reset options; got {self._options!r}")
+            raise InvalidArgumentError(f"JamDragSB3VecEnv has no reset options; got {self._options!r}")
         obs, infos = self.venv.reset(seed=list(self._seeds))
         self.reset_infos = [_reset_info(infos, e) for e in range(self.num_envs)]
         self._reset_seeds()
@@ -134,12 +143,14 @@ class JamDragSB3VecEnv(VecEnv):
             for e in targets:
                 self.venv._rngs[e] = value
             return
-        if attr_name in PER_ENV_ATTRS:
-            raise AttributeError(f"{attr_name!r} of a JamDrag sub-environment cannot be set")
+        if attr_name not in SETTABLE_ATTRS:
+            raise AttributeError(f"{attr_name!r} of a JamDrag sub-environment cannot be set (settings are fixed at "
+                                 f"construction); settable: 'np_random' per sub-environment, "
+                                 f"{', '.join(map(repr, SETTABLE_ATTRS))} for all of them")
         if sorted(set(targets)) != list(range(self.num_envs)):
             raise ValueError(f"{attr_name!r} is shared by all sub-environments of the native vector env: set it "
                              f"for all of them (indices=None), not for {targets}")
-        setattr(self.venv, attr_name, value)
+        self.venv.max_episode_steps = _episode_limit(value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
         targets = list(self._get_indices(indices))
@@ -159,6 +170,27 @@ class JamDragSB3VecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
 
+    def _get_indices(self, indices: VecEnvIndices) -> list[int]:
+        """``indices`` (None: all, an int, or ints) as a list of sub-environment indices in ``[0, num_envs)``;
+        a negative index counts from the end, as in a list.  ``InvalidArgumentError`` naming a bad one."""
+        n = self.num_envs
+        if indices is None:
+            return list(range(n))
+        items = [indices] if isinstance(indices, (numbers.Integral, np.integer)) else indices
+        try:
+            items = list(items)
+        except TypeError:
+            raise InvalidArgumentError(f"indices must be None, an int or ints; got {indices!r}") from None
+        out = []
+        for i in items:
+            if isinstance(i, (bool, np.bool_)) or not isinstance(i, (numbers.Integral, np.integer)):
+                raise InvalidArgumentError(f"indices must be ints; got {i!r} of type {type(i).__name__}")
+            if not -n <= i < n:
+                raise InvalidArgumentError(f"indices: {int(i)} is out of range for {n} sub-environments "
+                                           f"(valid: 0 to {n - 1}, or -{n} to -1 from the end)")
+            out.append(int(i) % n)
+        return out
+
     def _reset_some(self, targets: list[int], *args: Any, seed: int | None = None,
                     options: dict[str, Any] | None = None, **kwargs: Any) -> list[tuple[np.ndarray, dict]]:
         """``reset`` of the ``targets`` only (the others keep their episodes); one vector-env call.
@@ -173,6 +205,16 @@ class JamDragSB3VecEnv(VecEnv):
         obs, infos = self.venv.reset(seed=[seed if mask[e] else None for e in range(self.num_envs)],
                                      options={"reset_mask": mask})
         return [(obs[e].copy(), _reset_info(infos, e)) for e in targets]
+
+
+def _episode_limit(value: Any) -> int:
+    """The adapter's ``max_episode_steps``: ``jam_env.MAX_EPISODE_STEPS`` for None, else checked as the vector
+    env checks it (an int in ``[1, 2**62]``)."""
+    if value is None:
+        from .. import MAX_EPISODE_STEPS
+
+        return MAX_EPISODE_STEPS
+    return check_episode_limit(value)
 
 
 def _reset_info(infos: dict[str, Any], e: int) -> dict[str, float]:

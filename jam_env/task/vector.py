@@ -92,21 +92,20 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  render_mode: str | None = None, parallel: bool | str = "auto",
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **kwargs: Any) -> None:
-        self.num_envs = _check_int("num_envs", num_envs, 1, 1 << 20)
-        if max_episode_steps is not None:
-            max_episode_steps = _check_int("max_episode_steps", max_episode_steps, 1, 1 << 62)
+        self._num_envs = _check_int("num_envs", num_envs, 1, 1 << 20)
+        self.max_episode_steps = max_episode_steps  # checked by the setter
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env; got {render_mode!r}")
-        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+            raise InvalidArgumentError(f"render_mode must be None or 'rgb_array' for the vector env; got "
+                                       f"{render_mode!r}")
+        self._autoreset_mode = check_autoreset_mode(autoreset_mode)
         try:
             self.config = TaskConfig.from_kwargs(**kwargs)
         except TypeError as err:  # an unknown keyword: both a TypeError and a ValueError
             raise InvalidArgumentError(f"JamDragVectorEnv: {err}") from None
-        self.parallel = check_parallel(parallel)
+        self._parallel = check_parallel(parallel)
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         self._kernel = choose_kernel(self.parallel, self.num_envs)
-        self.max_episode_steps = max_episode_steps
-        self.render_mode = render_mode
+        self._render_mode = render_mode
         self._batch = batch.DragBatch(self.config, self.num_envs)  # first: it refuses a batch too large or costly
         self.single_action_space, self.single_observation_space = make_spaces(self.config)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -132,6 +131,37 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
             self._renderers = [Renderer(self.config) for _ in range(self.num_envs)]
 
+    # ------------------------------------------------------------ settings
+    # Fixed at construction (the batch, the spaces, the kernel and the renderers are built for them),
+    # except the time limit, which is checked as the constructor checks it.
+    @property
+    def num_envs(self) -> int:
+        """Number of sub-environments."""
+        return self._num_envs
+
+    @property
+    def autoreset_mode(self) -> AutoresetMode:
+        """How a finished sub-environment is reset (also ``metadata["autoreset_mode"]``)."""
+        return self._autoreset_mode
+
+    @property
+    def parallel(self) -> bool | str:
+        """The kernel setting: ``True``, ``False`` or ``"auto"``."""
+        return self._parallel
+
+    @property
+    def render_mode(self) -> str | None:
+        return self._render_mode
+
+    @property
+    def max_episode_steps(self) -> int | None:
+        """Truncation after this many decisions (None: never); may be changed between steps."""
+        return self._max_episode_steps
+
+    @max_episode_steps.setter
+    def max_episode_steps(self, value: int | None) -> None:
+        self._max_episode_steps = check_episode_limit(value)
+
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         """Reset all sub-environments, or those in ``options["reset_mask"]`` (a bool array).
@@ -147,7 +177,8 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 raise InvalidArgumentError(f"options['reset_mask'] must be a numpy bool array of shape "
                                            f"({self.num_envs},); got {mask!r}")
             if mask.shape != (self.num_envs,):
-                raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},); got {mask.shape}")
+                raise InvalidArgumentError(f"options['reset_mask'] must have shape ({self.num_envs},); got "
+                                           f"{mask.shape}")
         seeds = self._check_seeds(seed)
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
@@ -299,7 +330,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             raise InvalidArgumentError(f"seed must be None, a non-negative int or a list of {n} seeds; got "
                                        f"{seed!r} of type {type(seed).__name__}")
         if len(seed) != n:
-            raise ValueError(f"seed must be an int or a list of {n} seeds; got a list of {len(seed)}")
+            raise InvalidArgumentError(f"seed must be an int or a list of {n} seeds; got a list of {len(seed)}")
         return [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
 
     def _report(self, stepped: np.ndarray, reset: np.ndarray) -> dict[str, np.ndarray]:
@@ -381,8 +412,13 @@ def choose_kernel(parallel: bool | str, num_envs: int):
     return ThreadedKernel(batch.batch_step_serial, batch.batch_step) if parallel else batch.batch_step_serial
 
 
+def check_episode_limit(value: Any) -> int | None:
+    """``max_episode_steps``: None (no time limit) or an int in ``[1, 2**62]``; ``InvalidArgumentError`` otherwise."""
+    return None if value is None else _check_int("max_episode_steps", value, 1, 1 << 62)
+
+
 def check_autoreset_mode(mode: Any) -> AutoresetMode:
-    """``mode`` as an ``AutoresetMode`` (or its string value); ``ValueError`` otherwise."""
+    """``mode`` as an ``AutoresetMode`` (or its string value); ``InvalidArgumentError`` otherwise."""
     if isinstance(mode, AutoresetMode):
         return mode
     allowed = [m.value for m in AutoresetMode]
@@ -391,4 +427,5 @@ def check_autoreset_mode(mode: Any) -> AutoresetMode:
     try:
         return AutoresetMode(mode)
     except ValueError:
-        raise ValueError(f"autoreset_mode must be an AutoresetMode or one of {allowed}; got {mode!r}") from None
+        raise InvalidArgumentError(f"autoreset_mode must be an AutoresetMode or one of {allowed}; got {mode!r}") \
+            from None
