@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import math
 import warnings
@@ -99,19 +100,19 @@ def test_every_keyword_of_every_registered_id_refuses_bad_values_by_name(task_id
     cases = [(name, {name: value}) for name, values in TASK_BAD.items() for value in values]
     cases += [(name, {"params": {name: value}}) for name, values in PARAMS_BAD.items() for value in values]
     for name, override in cases:
-        refused(lambda: gym.make(task_id, **override), name)
-        refused(lambda: gym.make_vec(task_id, num_envs=2, **override), name)
-        refused(lambda: JamDragVectorEnv(2, **{**base, **override}), name)
+        refused(functools.partial(gym.make, task_id, **override), name)
+        refused(functools.partial(gym.make_vec, task_id, num_envs=2, **override), name)
+        refused(functools.partial(JamDragVectorEnv, 2, **{**base, **override}), name)
     for name, values in VECTOR_BAD.items():
         for value in values:
             kwargs = {"num_envs": 2, name: value}
-            refused(lambda: gym.make_vec(task_id, **kwargs), name)
-            refused(lambda: JamDragVectorEnv(**{**base, **kwargs}), name)
+            refused(functools.partial(gym.make_vec, task_id, **kwargs), name)
+            refused(functools.partial(JamDragVectorEnv, **{**base, **kwargs}), name)
     for name, values in ENV_BAD.items():
         for value in values:
             if isinstance(value, str):
-                refused(lambda: gym.make(task_id, **{name: value}), name)
-            refused(lambda: JamDragEnv(**{**base, name: value}), name)
+                refused(functools.partial(gym.make, task_id, **{name: value}), name)
+            refused(functools.partial(JamDragEnv, **{**base, name: value}), name)
 
 
 def test_reset_and_step_arguments_are_refused_by_name():
