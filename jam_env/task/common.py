@@ -152,6 +152,22 @@ def medium_option(config: TaskConfig, options: dict[str, Any]) -> tuple[float, .
     return chosen
 
 
+def adopt_state(env: Any, restored: Any, fixed: tuple[str, ...]) -> None:
+    """``env.set_state``: ``env`` becomes ``restored`` (built by ``from_state``), keeping its registration.
+
+    ``ValueError``, and ``env`` unchanged, if ``restored`` has another configuration, render mode or
+    any other attribute in ``fixed``: its spaces would change under the wrappers of ``gym.make``.
+    """
+    for name in ("config", "render_mode", *fixed):
+        if getattr(restored, name) != getattr(env, name):
+            what = "state['batch']['config']" if name == "config" else f"state's {name} {getattr(restored, name)!r}"
+            raise ValueError(f"{what} differs from this env's; use {type(env).__name__}.from_state to build an env "
+                             f"of that configuration")
+    spec = env.spec
+    env.__dict__.update(restored.__dict__)
+    env.spec = spec
+
+
 def restore_generator(state: Any) -> np.random.Generator | None:
     """A numpy ``Generator`` from ``bit_generator.state`` (None stays None)."""
     if state is None:

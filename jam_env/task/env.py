@@ -10,9 +10,10 @@ import numpy as np
 from .._extras import require
 from ..engine import batch
 from ..engine.rng import seed_key
-from ..engine.state import read_env_state
+from ..engine.state import check_field, read_env_state
 from ..errors import InvalidArgumentError
 from .common import (
+    adopt_state,
     check_action,
     check_options,
     check_seed,
@@ -27,6 +28,15 @@ from .config import TaskConfig
 RENDER_MODES = ("human", "rgb_array", "ansi")
 ENV_STATE_FORMAT = "jam_env.JamDragEnv"
 ENV_STATE_VERSION = 1
+#: The keys of a saved env (``get_state``).
+ENV_STATE_KEYS = ("format", "version", "render_mode", "has_reset", "batch", "np_random", "np_random_seed")
+
+
+def check_render_mode(render_mode: Any) -> str | None:
+    """``render_mode``: None or one of ``RENDER_MODES``; ``InvalidArgumentError`` otherwise."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise InvalidArgumentError(f"render_mode must be None or one of {RENDER_MODES}; got {render_mode!r}")
+    return render_mode
 
 
 class JamDragEnv(gym.Env):
@@ -164,8 +174,7 @@ class JamDragEnv(gym.Env):
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 30}
 
     def __init__(self, *, render_mode: str | None = None, **kwargs: Any) -> None:
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise InvalidArgumentError(f"render_mode must be None or one of {RENDER_MODES}; got {render_mode!r}")
+        check_render_mode(render_mode)
         try:
             self.config = TaskConfig.from_kwargs(**kwargs)
         except TypeError as err:  # an unknown keyword: both a TypeError and a ValueError
@@ -267,30 +276,29 @@ class JamDragEnv(gym.Env):
         of another configuration (its spaces would change under the ``gym.make``
         wrappers); ``from_state`` builds a new env of any configuration.
         """
-        restored = JamDragEnv.from_state(state)
-        if restored.config != self.config:
-            raise ValueError("state['batch']['config'] differs from this env's configuration; use "
-                             "JamDragEnv.from_state to build an env of that configuration")
-        if restored.render_mode != self.render_mode:
-            raise ValueError(f"state['render_mode'] is {restored.render_mode!r}, this env's is "
-                             f"{self.render_mode!r}; use JamDragEnv.from_state")
-        spec = self.spec
-        self.__dict__.update(restored.__dict__)
-        self.spec = spec
+        adopt_state(self, JamDragEnv.from_state(state), ())
 
     @classmethod
     def from_state(cls, state: Any) -> JamDragEnv:
         """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
-        b, has_reset = read_env_state(state, ENV_STATE_FORMAT, ENV_STATE_VERSION)
+        b, has_reset = read_env_state(state, ENV_STATE_FORMAT, ENV_STATE_VERSION, ENV_STATE_KEYS)
         if b.num_envs != 1:
             raise ValueError("state['batch'] must hold exactly one environment")
-        env = cls(render_mode=state.get("render_mode"), **b.config.to_kwargs())
+        render_mode = check_field(state, "render_mode", check_render_mode)
+        rng = restore_generator(state["np_random"])
+        seed = state["np_random_seed"]
+        # gymnasium keeps the seed of the generator, -1 for one set without a seed, None before any
+        if seed is not None and (type(seed) is not int or seed < -1):
+            raise ValueError(f"state['np_random_seed'] must be None, -1 or a non-negative int; got {seed!r}")
+        if (rng is None) != (seed is None):
+            raise ValueError("state['np_random'] and state['np_random_seed'] must both be None (never seeded) "
+                             "or both be set")
+        if has_reset and rng is None:
+            raise ValueError("state['np_random'] must be a generator state once the env has been reset")
+        env = cls(render_mode=render_mode, **b.config.to_kwargs())
         env._batch = b
         env._has_reset = has_reset
-        env._np_random = restore_generator(state.get("np_random"))
-        seed = state.get("np_random_seed")
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
-            raise ValueError("state['np_random_seed'] must be an int or None")
+        env._np_random = rng
         env._np_random_seed = seed
         if env._renderer is not None and has_reset:
             env._renderer.reset(b, 0)

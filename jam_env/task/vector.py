@@ -14,12 +14,13 @@ from gymnasium.vector.utils import batch_space
 from ..engine import batch
 from ..engine.decision import MODE_RESET, MODE_SKIP, MODE_STEP
 from ..engine.rng import seed_key
-from ..engine.state import MAX_COUNTER, read_env_state
+from ..engine.state import MAX_COUNTER, check_field, read_env_state
 from ..errors import InvalidArgumentError
 from ..validation import check_int as _check_int
 from .common import (
     INFO_KEYS,
     RESET_INFO_KEYS,
+    adopt_state,
     check_action,
     check_options,
     check_seed,
@@ -42,6 +43,9 @@ from .kernel_choice import (
 VECTOR_ONLY_KWARGS = ("parallel", "autoreset_mode")
 VECTOR_STATE_FORMAT = "jam_env.JamDragVectorEnv"
 VECTOR_STATE_VERSION = 1
+#: The keys of a saved vector env (``get_state``).
+VECTOR_STATE_KEYS = ("format", "version", "max_episode_steps", "render_mode", "parallel", "has_reset",
+                     "autoreset_mode", "elapsed", "autoreset", "np_random", "batch")
 
 
 class JamDragVectorEnv(gym.vector.VectorEnv):
@@ -94,9 +98,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **kwargs: Any) -> None:
         self._num_envs = _check_int("num_envs", num_envs, 1, 1 << 20)
         self.max_episode_steps = max_episode_steps  # checked by the setter
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise InvalidArgumentError(f"render_mode must be None or 'rgb_array' for the vector env; got "
-                                       f"{render_mode!r}")
+        check_vector_render_mode(render_mode)
         self._autoreset_mode = check_autoreset_mode(autoreset_mode)
         try:
             self.config = TaskConfig.from_kwargs(**kwargs)
@@ -185,8 +187,10 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 self._rngs[i] = seeding.np_random(s)[0]
         try:
             self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
-        except BaseException:  # Ctrl-C part-way: some sub-environments are half reset
+        except BaseException:  # Ctrl-C part-way: some sub-environments are half reset; all must be reset again
             self._has_reset = False
+            self._elapsed[:] = 0
+            self._autoreset[:] = False
             raise
         self._elapsed[mask] = 0
         self._autoreset = self._autoreset & ~mask
@@ -281,33 +285,51 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
     @classmethod
     def from_state(cls, state: Any) -> JamDragVectorEnv:
-        """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
-        b, has_reset = read_env_state(state, VECTOR_STATE_FORMAT, VECTOR_STATE_VERSION)
-        try:
-            venv = cls(b.num_envs, max_episode_steps=state.get("max_episode_steps"),
-                       render_mode=state.get("render_mode"), parallel=state.get("parallel"),
-                       autoreset_mode=state.get("autoreset_mode", AutoresetMode.NEXT_STEP.value),
-                       **b.config.to_kwargs())
-        except ValueError as err:
-            raise ValueError(f"state: {err}") from None
-        venv._batch = b
+        """Rebuild from ``get_state()``; ``ValueError`` naming the field if the mapping is corrupt or
+        incompatible (every field is checked as the constructor checks its argument)."""
+        b, has_reset = read_env_state(state, VECTOR_STATE_FORMAT, VECTOR_STATE_VERSION, VECTOR_STATE_KEYS)
+        n = b.num_envs
+        settings = {name: check_field(state, name, check) for name, check in (
+            ("max_episode_steps", check_episode_limit), ("render_mode", check_vector_render_mode),
+            ("parallel", check_parallel), ("autoreset_mode", check_autoreset_mode))}
+        flags = {}
         for name, dtype in (("elapsed", np.int64), ("autoreset", np.bool_)):
-            value = state.get(name)
-            if not isinstance(value, np.ndarray) or value.shape != (b.num_envs,) or value.dtype != dtype:
-                raise ValueError(f"state[{name!r}] must be a {np.dtype(dtype)} array of shape ({b.num_envs},)")
-            setattr(venv, f"_{name}", value.copy())
-        limit = MAX_COUNTER if venv.max_episode_steps is None else venv.max_episode_steps
-        if np.any(venv._elapsed < 0) or np.any(venv._elapsed > limit):
+            value = state[name]
+            if not isinstance(value, np.ndarray) or value.shape != (n,) or value.dtype != dtype:
+                raise ValueError(f"state[{name!r}] must be a {np.dtype(dtype)} array of shape ({n},)")
+            flags[name] = value.copy()
+        limit = MAX_COUNTER if settings["max_episode_steps"] is None else settings["max_episode_steps"]
+        if np.any(flags["elapsed"] < 0) or np.any(flags["elapsed"] > limit):
             raise ValueError(f"state['elapsed'] must lie in [0, {limit}] (max_episode_steps)")
-        rngs = state.get("np_random")
-        if not isinstance(rngs, list) or len(rngs) != b.num_envs:
-            raise ValueError(f"state['np_random'] must be a list of {b.num_envs} generator states")
-        venv._rngs = [restore_generator(r) for r in rngs]
+        if not has_reset and (flags["elapsed"].any() or flags["autoreset"].any()):
+            raise ValueError("state['elapsed'] and state['autoreset'] must be 0 and False before the first reset")
+        if settings["autoreset_mode"] == AutoresetMode.SAME_STEP and flags["autoreset"].any():
+            raise ValueError("state['autoreset'] must be all False in autoreset_mode SameStep (a finished "
+                             "sub-environment is reset within its step)")
+        rngs = state["np_random"]
+        if not isinstance(rngs, list) or len(rngs) != n:
+            raise ValueError(f"state['np_random'] must be a list of {n} generator states")
+        rngs = [restore_generator(r) for r in rngs]
+        if any(rng is None for rng in rngs):
+            raise ValueError("state['np_random'] must hold a generator state for every sub-environment")
+        venv = cls(n, **settings, **b.config.to_kwargs())
+        venv._batch = b
+        venv._elapsed, venv._autoreset = flags["elapsed"], flags["autoreset"]
+        venv._rngs = rngs
         venv._has_reset = has_reset
         if venv._renderers is not None and has_reset:
             for e, renderer in enumerate(venv._renderers):
                 renderer.reset(b, e)
         return venv
+
+    def set_state(self, state: Any) -> None:
+        """Restore ``get_state()`` of a vector env of the same configuration, number of sub-environments,
+        autoreset mode and render mode (the time limit and the kernel setting come from the state).
+
+        ``ValueError`` (and nothing changed) if the state is corrupt or of another configuration;
+        ``from_state`` builds a new vector env of any configuration.
+        """
+        adopt_state(self, JamDragVectorEnv.from_state(state), ("num_envs", "autoreset_mode"))
 
     def __getstate__(self) -> dict[str, Any]:
         return self.get_state()
@@ -410,6 +432,13 @@ def choose_kernel(parallel: bool | str, num_envs: int):
             return batch.batch_step_serial
         return AdaptiveKernel(batch.batch_step_serial, batch.batch_step)
     return ThreadedKernel(batch.batch_step_serial, batch.batch_step) if parallel else batch.batch_step_serial
+
+
+def check_vector_render_mode(render_mode: Any) -> str | None:
+    """The vector env's ``render_mode``: None or ``"rgb_array"``; ``InvalidArgumentError`` otherwise."""
+    if render_mode is not None and render_mode not in JamDragVectorEnv.metadata["render_modes"]:
+        raise InvalidArgumentError(f"render_mode must be None or 'rgb_array' for the vector env; got {render_mode!r}")
+    return render_mode
 
 
 def check_episode_limit(value: Any) -> int | None:
