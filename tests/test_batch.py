@@ -101,6 +101,20 @@ def test_the_stop_never_passes_its_stroke_by_rounding():
         assert worst > 49.0  # the stroke was used to its end
 
 
+@pytest.mark.parametrize(("params", "stroke"), [({"d": 2, "H": 60}, 30.0), ({"H": 250}, 7.5)])
+def test_the_stop_never_passes_its_stroke_by_rounding_in_the_vector_env(params, stroke):
+    """The same in the native vector env, with other widths, depths and strokes, K driven to the ends of its
+    range by every sub-environment (each with its own thresholds and stop)."""
+    venv = jam_env.JamDragVectorEnv(4, params=params, stop_stroke=stroke, history_length=2, parallel=False)
+    venv.reset(seed=3)
+    worst = np.zeros(4)
+    for i in range(1500):
+        _, _, _, _, infos = venv.step(np.full((4, 1), 1.0 if i % 2 else -1.0))
+        worst = np.maximum(worst, np.abs(infos["stop_position"]))
+    assert np.all(worst <= stroke), worst
+    assert np.all(worst > 0.98 * stroke)  # every stop used its stroke to the end
+
+
 def test_the_out_record_is_a_plain_float_table():
     b = DragBatch(TaskConfig.from_kwargs(), 3)
     assert b.out_rows().shape == (3, decision.OUT_LEN) and np.shares_memory(b.out_rows(), b.out)
