@@ -285,7 +285,7 @@ def controller_from_dict(d: dict[str, Any]) -> Controller:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from .cli import parse_env_overrides
+    from .cli import check_out_file, check_positive, check_seed, parse_env_overrides, reporting, write_text_atomic
 
     parser = argparse.ArgumentParser(prog="python -m agents.baselines", description=__doc__.split("\n\n")[0])
     parser.add_argument("--control", default="stiffness", choices=jam_env.CONTROLS)
@@ -296,16 +296,25 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="env keyword override, JSON value (repeatable)")
     parser.add_argument("--json", default=None, help="write the sweep results here")
     args = parser.parse_args(argv)
+    check_positive(parser, args, ("episodes", "points"))
+    check_seed(parser, args)
+    json_path = check_out_file(parser, "--json", args.json)  # before the sweep, not after it
     env_kwargs = {"control": args.control, **parse_env_overrides(args.env_kwarg)}
-    print(f"constant sweep ({args.control}):")
-    const = sweep_constant(n_episodes=args.episodes, points=args.points, seed=args.seed, verbose=True, **env_kwargs)
-    print(f"best constant action {const['action']}: return {const['return']:.2f}")
-    print("threshold rule tuning:")
-    rule = tune_threshold_rule(n_episodes=args.episodes, seed=args.seed, verbose=True, **env_kwargs)
-    print(f"best rule threshold={rule['threshold']} low={rule['low']}: return {rule['return']:.2f}")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"env_kwargs": env_kwargs, "constant": const, "rule": rule}, fh, indent=2)
+    try:
+        task_config(env_kwargs)
+    except ValueError as err:
+        parser.error(f"--env-kwarg: {err}")
+    with reporting("python -m agents.baselines"):  # one line for a late error, exit 130 on Ctrl-C
+        print(f"constant sweep ({args.control}):")
+        const = sweep_constant(n_episodes=args.episodes, points=args.points, seed=args.seed, verbose=True,
+                               **env_kwargs)
+        print(f"best constant action {const['action']}: return {const['return']:.2f}")
+        print("threshold rule tuning:")
+        rule = tune_threshold_rule(n_episodes=args.episodes, seed=args.seed, verbose=True, **env_kwargs)
+        print(f"best rule threshold={rule['threshold']} low={rule['low']}: return {rule['return']:.2f}")
+        if json_path is not None:
+            write_text_atomic(json_path, json.dumps({"env_kwargs": env_kwargs, "constant": const, "rule": rule},
+                                                    indent=2))
     return 0
 
 

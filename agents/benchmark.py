@@ -40,8 +40,16 @@ import jam_env
 
 from .aggregate import iqm, mean_ci, stratified_bootstrap_ci
 from .baselines import EVAL_SEED, TRAIN_SEED
-from .cli import claim_results_dir, write_json_atomic
-from .zoo import ALGOS, HYPERPARAMS_DIR, HyperparamError, load_hyperparams
+from .cli import (
+    ToolError,
+    atomic_path,
+    check_writable_dir,
+    claim_results_dir,
+    tool_main,
+    write_json_atomic,
+    write_text_atomic,
+)
+from .zoo import ALGOS, HYPERPARAMS_DIR, load_hyperparams
 
 KIND = "jam_env benchmark"
 #: Settings that must match for a directory to be resumed.
@@ -415,9 +423,11 @@ def run_benchmark(*, out: str | Path, algos: Sequence[str], tasks: Sequence[str]
            "failed_baselines": failed_baselines,
            "wall_seconds": wall, "ray_seconds": ray_seconds, "submitted": len(todo)}
     write_json_atomic(out / "benchmark.json", doc)
-    (out / "benchmark.md").write_text(markdown(table, header))
-    plot_profile(table, out / "performance_profile.png")
-    plot_curves(results, algos, tasks, out / "learning_curves.png")
+    write_text_atomic(out / "benchmark.md", markdown(table, header))
+    with atomic_path(out / "performance_profile.png") as tmp:
+        plot_profile(table, tmp)
+    with atomic_path(out / "learning_curves.png") as tmp:
+        plot_curves(results, algos, tasks, tmp)
     return doc
 
 
@@ -439,6 +449,7 @@ def _timesteps(items: Sequence[str], algos: Sequence[str], hyperparams_dir: Path
     return out
 
 
+@tool_main("python -m agents.benchmark")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.benchmark", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/benchmark", help="output directory (resumable)")
@@ -473,19 +484,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--num-cpus is for the local Ray; an existing cluster (--address) has its own")
     hp_dir = Path(args.hyperparams_dir)
     try:
-        if args.address is not None:
-            from jam_env._ray import probe
+        check_writable_dir(args.out)  # before any work: the first result would find out too late
+    except ToolError as err:
+        parser.error(str(err))
+    # Errors found on the way (hyperparameters, a foreign --out, Ray) are one line: tool_main.
+    if args.address is not None:
+        from jam_env._ray import probe
 
-            probe(args.address)
-        timesteps = _timesteps(args.timesteps, algos, hp_dir)
-        doc = run_benchmark(out=args.out, algos=algos, tasks=tasks, seeds=range(args.seeds), timesteps=timesteps,
-                            eval_episodes=args.eval_episodes, tune_episodes=args.tune_episodes,
-                            oracle_horizon=args.oracle_horizon, address=args.address, num_cpus=args.num_cpus,
-                            max_retries=args.max_retries, hyperparams_dir=hp_dir,
-                            log=lambda m: print(m, file=sys.stderr, flush=True))
-    except (HyperparamError, BenchmarkDirError, ValueError, ImportError, ConnectionError) as err:
-        print(f"python -m agents.benchmark: error: {err}", file=sys.stderr)
-        return 2
+        probe(args.address)
+    timesteps = _timesteps(args.timesteps, algos, hp_dir)
+    doc = run_benchmark(out=args.out, algos=algos, tasks=tasks, seeds=range(args.seeds), timesteps=timesteps,
+                        eval_episodes=args.eval_episodes, tune_episodes=args.tune_episodes,
+                        oracle_horizon=args.oracle_horizon, address=args.address, num_cpus=args.num_cpus,
+                        max_retries=args.max_retries, hyperparams_dir=hp_dir,
+                        log=lambda m: print(m, file=sys.stderr, flush=True))
     print((Path(args.out) / "benchmark.md").read_text())
     for task, error in doc["failed_baselines"].items():
         print(f"baselines of {task} FAILED: {error.strip().splitlines()[-1][:200]}")

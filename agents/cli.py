@@ -1,18 +1,146 @@
-"""Argument checks shared by the agents' command-line tools: one clear line and exit 2, before any work."""
+"""What the agents' command-line tools share: argument checks before any work, output paths checked for
+writability up front and written atomically, and one way to end.
+
+Every tool's ``main`` runs inside ``reporting`` (``tool_main`` decorates a ``main`` with it): an error
+it knows (``REPORTED``: bad input found late, an unusable file or directory, a missing extra) is one
+line ``<prog>: error: ...`` on stderr and exit status 2, like argparse's own; Ctrl-C is one line
+``<prog>: interrupted`` and exit status 130, never a traceback.  Arguments are checked before any
+work: argparse errors exit 2 with the usage.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
 import os
+import sys
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import jam_env
 
 from .envs import task_config
+
+#: Largest ``--seed``: the tools add episode and segment offsets, and numpy's global seed must stay below 2**32.
+SEED_MAX = 2**31 - 1
+
+
+class ToolError(Exception):
+    """A failure a tool reports as one line: an output path it cannot write, input it finds unusable."""
+
+
+#: Errors ``tool_main`` reports as one line: the tools' own (``ToolError``; ``HyperparamError``, ``ModelError``
+#: and ``BenchmarkDirError`` are ``ValueError``\ s), invalid arguments (``InvalidArgumentError``), files and
+#: directories (``OSError``, which includes a refused connection) and missing extras (``ImportError``).
+REPORTED: tuple[type[BaseException], ...] = (ToolError, ValueError, OSError, ImportError)
+#: Exit status of a reported error (argparse's for usage errors) and of Ctrl-C (128 + SIGINT).
+ERROR_STATUS, INTERRUPTED_STATUS = 2, 130
+
+
+def one_line(err: BaseException) -> str:
+    """``err``'s message on one line (its type's name if it has none)."""
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+@contextlib.contextmanager
+def reporting(prog: str) -> Iterator[None]:
+    """Around a tool's work: a ``REPORTED`` error becomes the line ``<prog>: error: <message>`` on stderr and
+    ``SystemExit(2)``, Ctrl-C (``KeyboardInterrupt``) the line ``<prog>: interrupted`` and ``SystemExit(130)``,
+    with no traceback either way (as argparse exits on a usage error).  Other exceptions (bugs) pass."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr, flush=True)
+        raise SystemExit(INTERRUPTED_STATUS) from None
+    except REPORTED as err:
+        print(f"{prog}: error: {one_line(err)}", file=sys.stderr, flush=True)
+        raise SystemExit(ERROR_STATUS) from None
+
+
+def tool_main(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
+    """Decorate a tool's ``main(argv)`` so that its whole run is ``reporting(prog)``."""
+    def decorate(main: Callable[..., int]) -> Callable[..., int]:
+        @functools.wraps(main)
+        def wrapped(argv: Sequence[str] | None = None) -> int:
+            with reporting(prog):
+                return main(argv)
+        return wrapped
+    return decorate
+
+
+# ----------------------------------------------------------------- output paths
+def check_writable_dir(path: str | Path, what: str = "--out") -> Path:
+    """``path`` if this process can create files in it, or create it: ``ToolError`` naming ``what`` otherwise.
+
+    The nearest existing directory on the way (``path`` itself if it exists) must be a directory in which a
+    file can be created; the check creates one there and removes it again, so it creates nothing that
+    stays, and catches what permission bits alone do not (read-only mounts, ACLs, a full disk).
+    """
+    return _check_writable(Path(path), Path(path), what)
+
+
+def check_writable_file(path: str | Path, what: str) -> Path:
+    """``path`` if a file can be written there atomically (``atomic_path``: a temporary file in its directory,
+    then a rename): not a directory, and its directory writable or creatable.  ``ToolError`` naming ``what``."""
+    path = Path(path)
+    if not path.name or path.is_dir():
+        raise ToolError(f"{what} {str(path)!r} is a directory, not a file")
+    _check_writable(path.parent, path, what)
+    return path
+
+
+def _check_writable(directory: Path, path: Path, what: str) -> Path:
+    """``check_writable_dir`` of ``directory``; the messages name ``what`` and ``path``."""
+    existing = directory
+    while not existing.exists() and existing.parent != existing:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ToolError(f"{what} {str(path)!r} cannot be written: {str(existing)!r} is not a directory")
+    try:
+        fd, probe = tempfile.mkstemp(dir=existing, prefix=".write-check-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise ToolError(f"{what} {str(path)!r} cannot be written: no file can be created in {str(existing)!r} "
+                        f"({err.strerror or err})") from None
+    return directory
+
+
+def _file_mode() -> int:
+    """The mode a new file gets under this process's umask (``mkstemp`` makes its files private)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary file next to ``path`` (same suffix, so that writers that go by it work) for the block to
+    write; renamed over ``path`` when the block succeeds, removed when it fails.  A kill or Ctrl-C mid-write
+    leaves the old file, or none, never half of one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        with open(tmp, "rb+") as fh:  # on disk before the rename
+            os.fsync(fh.fileno())
+        os.chmod(tmp, _file_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through ``atomic_path``."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
 
 
 def parse_env_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -31,20 +159,46 @@ def parse_env_overrides(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def check_positive(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: Iterable[str]) -> None:
-    """Every ``args.<flag>`` must be at least 1."""
+def check_at_least(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: Iterable[str],
+                   low: int, high: int | None = None) -> None:
+    """Every ``args.<flag>`` (unless None) must lie in ``[low, high]``: argparse's error (exit 2) otherwise."""
     for flag in flags:
         value = getattr(args, flag)
-        if value is not None and value < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be at least 1; got {value}")
+        if value is not None and (value < low or high is not None and value > high):
+            bound = f"at least {low}" if high is None else f"in [{low}, {high}]"
+            parser.error(f"--{flag.replace('_', '-')} must be {bound}; got {value}")
+
+
+def check_positive(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: Iterable[str]) -> None:
+    """Every ``args.<flag>`` must be at least 1."""
+    check_at_least(parser, args, flags, 1)
+
+
+def check_seed(parser: argparse.ArgumentParser, args: argparse.Namespace, flags: Iterable[str] = ("seed",)) -> None:
+    """Every seed ``args.<flag>`` must lie in ``[0, SEED_MAX]``."""
+    check_at_least(parser, args, flags, 0, SEED_MAX)
 
 
 def check_out_dir(parser: argparse.ArgumentParser, value: str) -> Path:
-    """``--out`` must be an existing directory or a new name in an existing directory."""
+    """``--out`` must be an existing directory or a new name in an existing directory, writable
+    (``check_writable_dir``): argparse's error (exit 2) otherwise."""
     out = Path(value)
     if not value or out.exists() and not out.is_dir() or not out.resolve().parent.is_dir():
         parser.error(f"--out {value!r} must be a directory or a new name in an existing directory")
-    return out
+    try:
+        return check_writable_dir(out)
+    except ToolError as err:
+        parser.error(str(err))
+
+
+def check_out_file(parser: argparse.ArgumentParser, flag: str, value: str | None) -> Path | None:
+    """An output file ``--<flag>`` (None: not asked for) must be writable (``check_writable_file``)."""
+    if value is None:
+        return None
+    try:
+        return check_writable_file(value, flag)
+    except ToolError as err:
+        parser.error(str(err))
 
 
 def task_env_kwargs(parser: argparse.ArgumentParser, task: str, overrides: list[str],
@@ -65,18 +219,8 @@ SETTINGS_FILE = "settings.json"
 
 
 def write_json_atomic(path: Path, data: Any, indent: int | None = None) -> None:
-    """Write to a temporary file in the same directory, then rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=indent)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``data`` as JSON to ``path`` through ``atomic_path`` (a temporary file, then a rename)."""
+    write_text_atomic(path, json.dumps(data, indent=indent))
 
 
 def claim_results_dir(out: Path, settings: dict[str, Any], keys: Sequence[str], what: str,

@@ -133,6 +133,8 @@ class PlannerController(Controller):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from .cli import check_seed, reporting
+
     parser = argparse.ArgumentParser(prog="python -m agents.oracle", description=__doc__.split("\n\n")[0])
     parser.add_argument("--control", default="stiffness", choices=jam_env.CONTROLS)
     parser.add_argument("--episodes", type=int, default=8, help="held-out episodes")
@@ -142,6 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--candidates", default="two_segment", choices=CANDIDATE_KINDS)
     parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args(argv)
+    check_seed(parser, args)
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1; got {args.episodes}")
     if not 1 <= args.levels <= 64:
@@ -152,7 +155,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                     candidates=args.candidates)
     except ValueError as err:
         parser.error(str(err))
-    st = run_episodes(planner, n_episodes=args.episodes, seed=args.seed, num_envs=min(args.episodes, 16), **kwargs)
+    with reporting("python -m agents.oracle"):  # one line for a late error, exit 130 on Ctrl-C
+        st = run_episodes(planner, n_episodes=args.episodes, seed=args.seed, num_envs=min(args.episodes, 16),
+                          **kwargs)
     summary = {"return": st.returns.mean(), "relative advance": st.relative_advance.mean(),
                "work per distance": np.nanmean(st.work_per_distance)}
     print(f"oracle {planner.describe()} over {args.episodes} episodes: "

@@ -29,6 +29,7 @@ import numpy as np
 
 import jam_env
 
+from .cli import ToolError, atomic_path, check_writable_dir, tool_main, write_json_atomic
 from .envs import make_vec_env
 from .zoo import PPO_FILE, Recipe
 
@@ -178,9 +179,13 @@ def build_model(args: Args, recipe: Recipe, env_kwargs: dict[str, Any], state: d
     ckpt = Path(args.out) / CHECKPOINT_DIR
     if state["segments"] > 0:
         # A fresh seed per resumed segment: the env state itself is not checkpointed.
-        venv, timed = make_vec_env(recipe.n_envs, args.seed + 7919 * state["segments"], env_kwargs,
-                                   recipe.normalize, recipe.gamma, ckpt / NORM_FILE)
-        model = PPO.load(ckpt / MODEL_FILE, env=venv, device="cpu")
+        try:
+            venv, timed = make_vec_env(recipe.n_envs, args.seed + 7919 * state["segments"], env_kwargs,
+                                       recipe.normalize, recipe.gamma, ckpt / NORM_FILE)
+            model = PPO.load(ckpt / MODEL_FILE, env=venv, device="cpu")
+        except Exception as err:  # zip, pickle and torch errors alike
+            raise ToolError(f"--resume: the checkpoint in {ckpt} is not readable ({type(err).__name__}: {err}); "
+                            f"delete it to start afresh") from None
         model.set_random_seed(args.seed + state["segments"])
         if args.verbose:
             print(f"resuming from step {model.num_timesteps}")
@@ -225,7 +230,7 @@ def train(**settings: Any) -> dict[str, Any]:
 
     args = Args(**settings)
     torch.set_num_threads(args.torch_threads)
-    out = Path(args.out)
+    out = check_writable_dir(args.out)  # before any work: the first checkpoint would find out too late
     out.mkdir(parents=True, exist_ok=True)
     recipe = Recipe.load(args.hyperparams)
     env_kwargs = {**recipe.env_kwargs, **(args.env_kwargs or {}), "control": args.control}
@@ -259,18 +264,27 @@ def train(**settings: Any) -> dict[str, Any]:
 
     state = recorder.checkpoint(model)
     if not interrupted:
-        model.save(out / MODEL_FILE)
-        if hasattr(venv, "obs_rms"):
-            venv.save(str(out / NORM_FILE))
-        plot_learning_curve(state["curve"], out / "learning_curve.png", f"PPO on {ENV_ID}, control={args.control}")
+        save_model(out, model, venv)
+        with atomic_path(out / "learning_curve.png") as tmp:
+            plot_learning_curve(state["curve"], tmp, f"PPO on {ENV_ID}, control={args.control}")
     result = summarise(state, interrupted)
-    (out / "training.json").write_text(json.dumps(result, indent=2))
+    write_json_atomic(out / "training.json", result, indent=2)
     venv.close()
     return result
 
 
+def save_model(out: Path, model, venv) -> None:
+    """``model.zip`` and, with a normaliser, ``vecnormalize.pkl`` in ``out``, each written atomically."""
+    with atomic_path(out / MODEL_FILE) as tmp:
+        model.save(tmp)
+    if hasattr(venv, "obs_rms"):
+        with atomic_path(out / NORM_FILE) as tmp:
+            venv.save(str(tmp))
+
+
+@tool_main("python -m agents.train_ppo")
 def main(argv: Sequence[str] | None = None) -> int:
-    from .cli import check_out_dir, check_positive, parse_env_overrides
+    from .cli import check_out_dir, check_positive, check_seed, parse_env_overrides
     from .envs import task_config
 
     docs, default = field_docs(Args), Args()
@@ -290,6 +304,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=default.torch_threads, help=docs["torch_threads"])
     args = parser.parse_args(argv)
     check_positive(parser, args, ("timesteps", "checkpoint_every", "threads"))
+    check_seed(parser, args)
     check_out_dir(parser, args.out)
     if not Path(args.hyperparams).is_file():
         parser.error(f"--hyperparams {args.hyperparams!r} is not a file")

@@ -20,7 +20,6 @@ steps (at least three rollouts).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -28,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .cli import check_out_dir, check_positive, check_seed, tool_main, write_json_atomic
 
 ENV = "jam_env:JamDrag-v0"
 MODULE_PATH = ("learner_group", "learner", "rl_module", "default_policy")
@@ -171,6 +172,7 @@ def sb3_throughput(env_steps: int, seed: int = 0) -> dict[str, float]:
             "training_steps_per_second": model.num_timesteps / max(wall, 1e-9)}
 
 
+@tool_main("python -m agents.train_rllib")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.train_rllib", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/rllib", help="output directory (checkpoint/, rllib.json)")
@@ -184,26 +186,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--address", default=None, metavar="HOST:PORT", help="run on this Ray cluster")
     parser.add_argument("--no-sb3", action="store_true", help="skip the SB3 throughput comparison")
     args = parser.parse_args(argv)
-    for flag in ("iterations", "env_runners", "envs_per_runner", "batch", "minibatch", "epochs"):
-        if getattr(args, flag) < 1:
-            parser.error(f"--{flag.replace('_', '-')} must be at least 1; got {getattr(args, flag)}")
+    check_positive(parser, args, ("iterations", "env_runners", "envs_per_runner", "batch", "minibatch", "epochs"))
+    check_seed(parser, args)
     if args.minibatch > args.batch:
         parser.error(f"--minibatch {args.minibatch} is larger than --batch {args.batch}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        parser.error(f"--out {args.out!r} is a file")
+    out = check_out_dir(parser, args.out)
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
-    try:
-        if args.address is not None:
-            from jam_env._ray import probe
+    # Errors found on the way (Ray, the extras) are one line: tool_main.
+    if args.address is not None:
+        from jam_env._ray import probe
 
-            probe(args.address)
-        doc = train_rllib(out=out, iterations=args.iterations, env_runners=args.env_runners,
-                          envs_per_runner=args.envs_per_runner, batch=args.batch, minibatch=args.minibatch,
-                          epochs=args.epochs, seed=args.seed, address=args.address, log=log)
-    except (ValueError, ImportError, ConnectionError) as err:
-        print(f"python -m agents.train_rllib: error: {err}", file=sys.stderr)
-        return 2
+        probe(args.address)
+    doc = train_rllib(out=out, iterations=args.iterations, env_runners=args.env_runners,
+                      envs_per_runner=args.envs_per_runner, batch=args.batch, minibatch=args.minibatch,
+                      epochs=args.epochs, seed=args.seed, address=args.address, log=log)
     doc["greedy_return_200"] = greedy_return(doc["checkpoint"])
     print(f"checkpoint: {doc['checkpoint']} (loads back; 200 greedy decisions return {doc['greedy_return_200']:.1f})")
     if not args.no_sb3:
@@ -216,7 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{sb3['n_envs']} envs): ratio {doc['ratio_sampling']:.2f}")
         print(f"training env steps/s: RLlib {doc['training_steps_per_second']:.0f} vs SB3 "
               f"{sb3['training_steps_per_second']:.0f}: ratio {doc['ratio_training']:.2f}")
-    (out / "rllib.json").write_text(json.dumps(doc, indent=2))
+    write_json_atomic(out / "rllib.json", doc, indent=2)
     return 0
 
 

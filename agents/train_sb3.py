@@ -22,7 +22,9 @@ import numpy as np
 import jam_env
 
 from .baselines import EVAL_SEED, run_episodes
+from .cli import check_writable_dir
 from .models import PolicyController
+from .train_ppo import save_model, train
 from .zoo import HYPERPARAMS_DIR, HyperparamError, algo_class, hyperparams_path, load_hyperparams
 
 #: What the trained agents set.
@@ -56,13 +58,11 @@ def train_sb3(algo: str, *, task: str, out: str | Path, timesteps: int, seed: in
     import torch
 
     torch.set_num_threads(1)
-    out = Path(out)
+    out = check_writable_dir(out)  # before any work, not when the model is saved
     out.mkdir(parents=True, exist_ok=True)
     hp = load_hyperparams(algo, task, hyperparams_dir)
     kwargs = task_kwargs(task, hp, env_kwargs)
     if algo == "ppo":
-        from .train_ppo import train
-
         kwargs.pop("control")
         t0 = time.perf_counter()
         extra = {}
@@ -104,9 +104,7 @@ def train_sb3(algo: str, *, task: str, out: str | Path, timesteps: int, seed: in
     t0 = time.perf_counter()
     model.learn(int(timesteps), callback=_curve_callback(curve))
     wall = time.perf_counter() - t0
-    model.save(out / "model.zip")
-    if hasattr(venv, "obs_rms"):
-        venv.save(str(out / "vecnormalize.pkl"))
+    save_model(out, model, venv)
     venv.close()
     return {"num_timesteps": int(model.num_timesteps), "wall_seconds": wall,
             "steps_per_second": model.num_timesteps / max(wall, 1e-9), "curve": curve}
