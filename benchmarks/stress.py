@@ -22,6 +22,13 @@ Three areas, each a list of checks that either pass or are reported as failures:
 * **Degenerate cases.** ``g1 == g0``, ``v = 0``, ``H = 1``, ``d = 1``,
   ``g0 < f0`` and control changes of many orders of magnitude between
   decisions, each against its documented behaviour.
+* **Env limits.** The envs' long calls (a reset with a long burn-in, a reset of
+  thousands of sub-environments, a vector step and a single decision whose
+  decisions are at the cost bound) must return to Python at least every
+  ``--longest-call`` seconds, so that Ctrl-C lands: each compiled call is timed.
+  Settings whose estimated cost is absurd (a burn-in of 1e6 windows of 1000 springs, ``H = 1e7``,
+  ``num_envs = 2**20``, ...) must be refused up front, with the setting and the
+  estimate named.
 
 The report is printed and written as Markdown (``--out``).  ``--quick`` runs a
 reduced version in well under a minute; the normal test suite runs it
@@ -44,13 +51,18 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numba
 import numpy as np
 from scipy import stats as sps
 from tqdm import tqdm
 
-from jam_env import DragParams, Simulator
+from jam_env import DragParams, InvalidArgumentError, Simulator
+from jam_env.engine import batch as engine_batch
 from jam_env.task import TaskConfig
+from jam_env.task.config import MAX_RESETS_PER_DECISION
+from jam_env.task.env import JamDragEnv
+from jam_env.task.vector import JamDragVectorEnv
 
 DRIFT_TOL = 1e-9  #: largest allowed |F - F_exact| / |F_exact|
 SLOPE_RTOL = 1e-9  #: loading slope, relative (plus a rounding allowance, see check_loading_slope)
@@ -330,7 +342,7 @@ def env_verdict(overrides: dict[str, Any]) -> str:
         if needs:
             return f"refused: needs {needs.group(1)} sub-steps > max_substeps=1e9"
         if resets:
-            return f"refused: ~{resets.group(1)} resets per decision > 1e8"
+            return f"refused: ~{resets.group(1)} resets per decision > {MAX_RESETS_PER_DECISION:.0e}"
         return "refused: " + text.split(";")[0][:80]
     return "accepted"
 
@@ -579,6 +591,118 @@ def degenerate_cases(seed: int, quick: bool) -> list[CaseResult]:
             case_control_jumps(seed, 300 if quick else 3000)]
 
 
+# ----------------------------------------------------------------- env limits
+@dataclasses.dataclass
+class LongCallResult:
+    label: str
+    setting: str
+    estimate: float  #: estimated work of the call, in spring resets of a scene that fits in the caches
+    calls: int  #: compiled calls it was split into
+    seconds: float  #: the whole call
+    longest: float  #: the longest compiled call: how long Ctrl-C may wait
+    failures: list[str]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+
+@dataclasses.dataclass
+class RefusedSetting:
+    label: str
+    reason: str  #: the error's message, or "**accepted**"
+    seconds: float  #: how long the refusal took
+
+
+def long_calls(quick: bool) -> list[tuple[str, str, Callable[[], Any], Callable[[Any], Any], Callable[[Any], float]]]:
+    """``(label, setting, build, call, estimate)`` of every long call: ``build()`` makes the env (not timed),
+    ``call(env)`` is the long call, ``estimate(env)`` its estimated work."""
+    burn = 2e4 if quick else 2e5  # windows: 1.6e7 and 1.6e8 resets' worth
+    n_reset = 256 if quick else 4096
+    step_time = 2e4 if quick else 1e5  # time units per decision of the vector step
+    one_time = 2e5 if quick else 1e6
+    holder = dict(history_length=1, start_action=-1.0, stop_stroke=None)  # K = 1 to fill, then K = 100
+    return [
+        ("reset with a long burn-in", f"JamDragEnv(burn_in={burn:g})", lambda: JamDragEnv(burn_in=burn),
+         lambda env: env.reset(seed=0), lambda env: env.config.reset_work),
+        ("vector reset", f"JamDragVectorEnv({n_reset}, burn_in=120)",
+         lambda: JamDragVectorEnv(n_reset, parallel=False, burn_in=120.0), lambda env: env.reset(seed=0),
+         lambda env: env.num_envs * env.config.reset_work),
+        ("vector step", f"JamDragVectorEnv(24, decision_time={step_time:g}) at K = 100",
+         lambda: _reset(JamDragVectorEnv(24, parallel=False, decision_time=step_time, **holder)),
+         lambda env: env.step(np.ones((24, 1))), lambda env: env.num_envs * env.config.step_work),
+        ("single decision", f"JamDragEnv(decision_time={one_time:g}) at K = 100",
+         lambda: _reset(JamDragEnv(decision_time=one_time, **holder)), lambda env: env.step(np.ones(1)),
+         lambda env: env.config.step_work),
+    ]
+
+
+def _reset(env):
+    env.reset(seed=0)
+    return env
+
+
+def run_long_call(label: str, setting: str, build, call, estimate, longest_bound: float,
+                  check_time: bool = True) -> LongCallResult:
+    """Time ``call(build())`` and every compiled call within it (the serial batch kernel, which the split
+    calls run)."""
+    env = build()
+    times: list[float] = []
+    kernel = engine_batch.batch_step_serial
+
+    def timed(*args):
+        start = time.perf_counter()
+        kernel(*args)
+        times.append(time.perf_counter() - start)
+
+    engine_batch.batch_step_serial = timed
+    try:
+        if isinstance(env, JamDragVectorEnv):
+            env._kernel = timed  # chosen at construction
+        start = time.perf_counter()
+        call(env)
+        seconds = time.perf_counter() - start
+    finally:
+        engine_batch.batch_step_serial = kernel
+    failures = []
+    if len(times) < 2:
+        failures.append(f"not split: {len(times)} compiled call(s)")
+    longest = max(times, default=seconds)
+    if check_time and longest > longest_bound:
+        failures.append(f"a compiled call took {longest:.2f} s > {longest_bound:g} s")
+    return LongCallResult(label, setting, float(estimate(env)), len(times), seconds, longest, failures)
+
+
+#: Settings whose estimated cost is absurd, each refused up front with the setting and the estimate named
+#: (each was accepted and ran for minutes, or never returned, in one compiled call).
+ABSURD_SETTINGS: list[tuple[str, Callable[[], Any], str]] = [
+    ("burn_in=1e6 in H=1000 (JamDragStroke-v0)", lambda: gym.make("JamDragStroke-v0", burn_in=1e6,
+                                                                   params={"H": 1000}), "burn_in"),
+    ("params H=1e7 (JamDragStroke-v0; not done after 116 s before)",
+     lambda: gym.make("JamDragStroke-v0", params={"H": 10**7}), "d*H=10000000"),
+    ("num_envs=2^20 (JamDrag-v0; construction not done after 105 s before)",
+     lambda: gym.make_vec("JamDrag-v0", num_envs=1 << 20), "num_envs=1048576"),
+    ("decision_time=1.5e6 (JamDragStroke-v0: ~6 s per decision)",
+     lambda: gym.make("JamDragStroke-v0", decision_time=1.5e6), "decision_time"),
+    ("20 sub-environments of 4 s decisions (a step of 80 s)",
+     lambda: JamDragVectorEnv(20, decision_time=1e6, history_length=1, start_action=-1.0, stop_stroke=None),
+     "num_envs=20"),
+]
+
+
+def refuse_absurd_settings() -> list[RefusedSetting]:
+    out = []
+    for label, build, name in ABSURD_SETTINGS:
+        start = time.perf_counter()
+        try:
+            build()
+            reason = "**accepted (expected an InvalidArgumentError)**"
+        except InvalidArgumentError as err:
+            reason = str(err) if name in str(err) else f"**does not name {name}**: {err}"
+        out.append(RefusedSetting(label, reason, time.perf_counter() - start))
+    return out
+
+
 # --------------------------------------------------------------------- report
 @dataclasses.dataclass
 class Report:
@@ -588,9 +712,12 @@ class Report:
     cells: list[CellResult]
     refused: list[RefusedCell]
     cases: list[CaseResult]
+    long_calls: list[LongCallResult]
+    absurd: list[RefusedSetting]
     seconds: float
     event_ns: float
     call_overhead: float
+    longest_call: float
 
     @property
     def failures(self) -> list[str]:
@@ -602,6 +729,8 @@ class Report:
         out += [f"cell {c.label}: {f}" for c in self.cells for f in c.failures]
         out += [f"cell {c.label}: not refused" for c in self.refused if c.reason.startswith("**accepted")]
         out += [f"case {c.name}: {f}" for c in self.cases for f in c.failures]
+        out += [f"long call {c.label}: {f}" for c in self.long_calls for f in c.failures]
+        out += [f"setting {c.label}: {c.reason}" for c in self.absurd if c.reason.startswith("**")]
         return out
 
     @property
@@ -635,6 +764,10 @@ class Report:
             f"reason. {len(self.refused)} further cells at the float limits are refused by `DragParams` "
             f"({sum(not c.reason.startswith('**') for c in self.refused)} with a ValueError).",
             f"- Degenerate cases: {sum(c.ok for c in self.cases)}/{len(self.cases)} behave as documented.",
+            f"- Env limits: {sum(c.ok for c in self.long_calls)}/{len(self.long_calls)} long calls return to Python "
+            f"within {self.longest_call:g} s (longest compiled call {max(c.longest for c in self.long_calls):.2f} "
+            f"s); {sum(not c.reason.startswith('**') for c in self.absurd)}/{len(self.absurd)} absurd settings "
+            f"refused up front.",
             ""]
         if self.failures:
             lines += ["### Failures", ""] + [f"- {f}" for f in self.failures] + [""]
@@ -692,6 +825,20 @@ class Report:
                   "|---|---|---|---|"]
         for c in self.cases:
             lines.append(f"| {c.name} | {c.behaviour} | {c.observed} | {'yes' if c.ok else '**no**'} |")
+        lines += ["", "## Env limits", "",
+                  "Long calls of the envs are split into compiled calls of about 1e7 resets' worth "
+                  "(`DragBatch.run`; bit-identical to one call), so that Ctrl-C lands between two of them. Each "
+                  "compiled call is timed; the longest is how long an interrupt may wait (it must be under "
+                  f"{self.longest_call:g} s). Estimated work in spring resets of a scene that fits in the caches.",
+                  "", "| call | setting | estimated work | compiled calls | whole call (s) | longest call (s) | ok |",
+                  "|---|---|---|---|---|---|---|"]
+        for c in self.long_calls:
+            lines.append(f"| {c.label} | `{c.setting}` | {c.estimate:.3g} | {c.calls} | {c.seconds:.2f} "
+                         f"| {c.longest:.3f} | {'yes' if c.ok else '**no**'} |")
+        lines += ["", "Settings whose estimated cost is absurd are refused up front, with an `InvalidArgumentError` "
+                  "naming the setting and the estimate:", "", "| setting | refused in (s) | error |", "|---|---|---|"]
+        for c in self.absurd:
+            lines.append(f"| {c.label} | {c.seconds:.3f} | {c.reason} |")
         lines += ["", "## Notes on float64 resolution", "",
                   "- All stress runs use the fast engine, which works in displacement units. The reference "
                   "engine (the paper transcription, in force units) cannot resolve a threshold span "
@@ -710,8 +857,9 @@ class Report:
 
 def run(quick: bool = False, seed: int = 0, progress: bool = True, budget: float | None = None,
         event_ns: float = 2000.0, call_overhead: float = 0.002, check_work: bool = True,
-        log: Callable[[str], None] = print) -> Report:
-    """Run the whole suite; ``check_work=False`` skips the timing-based bounded-work check."""
+        longest_call: float = 2.0, log: Callable[[str], None] = print) -> Report:
+    """Run the whole suite; ``check_work=False`` skips the timing-based checks (bounded work, the longest
+    compiled call of an env's long call)."""
     start = time.perf_counter()
     Simulator(DragParams(**BASE), seed=seed).advance(10)  # compile the kernels first
     scenes = [("d=1 H=100", DragParams(**dict(BASE, H=100)), 2 * 10**4 if quick else 10**6),
@@ -742,8 +890,14 @@ def run(quick: bool = False, seed: int = 0, progress: bool = True, budget: float
         f"{sum(c.seconds for c in cells):.1f} s")
     cases = degenerate_cases(seed, quick)
     log(f"degenerate cases: {sum(c.ok for c in cases)}/{len(cases)} ok")
+    calls = [run_long_call(*spec, longest_call, check_work) for spec in long_calls(quick)]
+    absurd = refuse_absurd_settings()
+    log(f"env limits: {sum(c.ok for c in calls)}/{len(calls)} long calls ok (longest compiled call "
+        f"{max(c.longest for c in calls):.2f} s), {sum(not c.reason.startswith('**') for c in absurd)}/"
+        f"{len(absurd)} absurd settings refused")
     return Report(quick=quick, seed=seed, long_runs=long_runs, cells=cells, refused=refused, cases=cases,
-                  seconds=time.perf_counter() - start, event_ns=event_ns, call_overhead=call_overhead)
+                  long_calls=calls, absurd=absurd, seconds=time.perf_counter() - start, event_ns=event_ns,
+                  call_overhead=call_overhead, longest_call=longest_call)
 
 
 def main(argv: Iterable[str] | None = None) -> int:
@@ -757,10 +911,12 @@ def main(argv: Iterable[str] | None = None) -> int:
                         help="seconds per extreme cell (default 2, or 0.15 with --quick)")
     parser.add_argument("--event-ns", type=float, default=2000.0,
                         help="bounded-work limit: ns per avalanche + reset (default 2000)")
+    parser.add_argument("--longest-call", type=float, default=2.0,
+                        help="limit on the longest compiled call of an env's long call, seconds (default 2)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     args = parser.parse_args(list(argv) if argv is not None else None)
     report = run(quick=args.quick, seed=args.seed, progress=not args.no_progress, budget=args.budget,
-                 event_ns=args.event_ns)
+                 event_ns=args.event_ns, longest_call=args.longest_call)
     text = report.markdown()
     print(text)
     out = args.out if args.out is not None else (None if args.quick else Path("docs/stress_report.md"))

@@ -196,17 +196,18 @@ def test_sigint_during_env_steps_lands_fast_and_leaves_a_valid_state(tmp_path):
 
 
 # ---------------------------------- third pass, item 1: every long call lands
-#: Each long call below took 30 s or more in one compiled call before resets, burn-ins and decisions
-#: were split into calls of bounded work; ``setup`` runs before "ready" (kernels loaded), ``call``
-#: is what the signal interrupts, and the state the process saves on KeyboardInterrupt must load.
+#: Each long call below (but the single decision, bounded at ~2 s idle by the cost check) took 15 s or
+#: more idle, a minute under load, in one compiled call before resets, burn-ins and decisions were split
+#: into calls of bounded work; ``setup`` runs before "ready" (kernels loaded), ``call`` is what the
+#: signal interrupts, and the state the process saves on KeyboardInterrupt must load.
 _LONG_CALLS = {
-    # a reset's burn-in: about 6.4e8 resets' worth (32 s estimated) for the 100 springs
-    "reset with a long burn-in": ("env = JamDragEnv(burn_in=4e5)", "env.reset(seed=0)"),
-    # a reset of 4096 sub-environments, each with a burn-in of 120 windows (7.9e8 altogether)
-    "vector reset": ("env = JamDragVectorEnv(4096, parallel=False, burn_in=120.0)", "env.reset(seed=0)"),
+    # a reset's burn-in of 1e6 windows: 8e8 resets' worth for the 100 springs (91 s measured before)
+    "reset with a long burn-in": ("env = JamDragEnv(burn_in=1e6)", "env.reset(seed=0)"),
+    # a reset of 4096 sub-environments, each with a burn-in of 290 windows (9.5e8 altogether)
+    "vector reset": ("env = JamDragVectorEnv(4096, parallel=False, burn_in=290.0)", "env.reset(seed=0)"),
     # construction of 65536 sub-environments (Python: their random streams)
     "vector construction": ("env = None", "env = JamDragVectorEnv(65536, parallel=False)"),
-    # a step of 24 sub-environments whose decisions at K = 100 are each 3.9e7 resets' worth
+    # a step of 24 sub-environments whose decisions at K = 100 are each 3.9e7 resets' worth (9.3e8)
     "vector step": ("env = JamDragVectorEnv(24, parallel=False, decision_time=5e5, history_length=1, "
                     "start_action=-1.0, stop_stroke=None); env.reset(seed=0)", "env.step(np.ones((24, 1)))"),
     # one decision of 7.8e7 resets' worth (about 4 s estimated)
@@ -230,8 +231,8 @@ _LONG_CALL_SCRIPT = textwrap.dedent("""
             pickle.dump(None if env is None else env.get_state(), fh)
         sys.exit(3)
 """)
-#: Seconds from SIGINT to the exit.  A split call returns to Python every ~1e7 resets' worth, well under
-#: a second idle; generous for the shared machine, and far below the 30 s of one unsplit call.
+#: Seconds from SIGINT to the exit.  A split call returns to Python every ~1e7 resets' worth (0.2 s idle,
+#: under a second loaded); generous for the shared machine, and below the 15 s of one unsplit call idle.
 SIGINT_BOUND = 10.0
 
 
@@ -317,10 +318,11 @@ def test_settings_whose_cost_is_absurd_are_refused_naming_the_setting_and_the_es
     import gymnasium as gym
 
     cases = [
-        (lambda: gym.make("JamDrag-v0", burn_in=1e6), ["reset()", "burn_in=1000000.0", "about 80 s"]),
-        (lambda: gym.make("JamDragStroke-v0", params={"H": 10**7}), ["reset()", "d*H=10000000", "8.5x"]),
+        (lambda: gym.make("JamDragStroke-v0", burn_in=1e6, params={"H": 1000}),
+         ["reset()", "burn_in=1000000.0", "about 400 s"]),
+        (lambda: gym.make("JamDragStroke-v0", params={"H": 10**7}), ["reset()", "425 ns each for d*H=10000000"]),
         (lambda: gym.make("JamDragStroke-v0", decision_time=1.5e6), ["a decision", "decision_time (got 1500000.0)"]),
-        (lambda: gym.make_vec("JamDrag-v0", num_envs=1 << 20), ["num_envs=1048576", "reset()", "at most 77341"]),
+        (lambda: gym.make_vec("JamDrag-v0", num_envs=1 << 20), ["num_envs=1048576", "reset()", "at most 102778"]),
         (lambda: JamDragVectorEnv(20, decision_time=1e6, history_length=1, start_action=-1.0, stop_stroke=None),
          ["num_envs=20", "a step of every sub-environment", "at most 12"]),
     ]

@@ -91,6 +91,18 @@ def test_every_degenerate_case_behaves_as_documented(report):
         assert case.ok, (case.name, case.failures)
 
 
+def test_every_long_env_call_is_split_and_every_absurd_setting_refused(report):
+    assert [c.label for c in report.long_calls] == ["reset with a long burn-in", "vector reset", "vector step",
+                                                    "single decision"]
+    for call in report.long_calls:
+        assert call.ok and call.calls >= 2 and call.estimate > 1e7, call  # more than one call's worth
+        assert 0 < call.longest <= call.seconds
+    assert len(report.absurd) == len(stress.ABSURD_SETTINGS)
+    for setting in report.absurd:
+        assert not setting.reason.startswith("**") and "estimated" in setting.reason, setting
+        assert setting.seconds < 5.0  # up front, before the work
+
+
 def test_checker_catches_a_broken_invariant():
     """The stress checks can fail: a simulator whose kept force is off is reported."""
     sim = Simulator(DragParams(H=20), seed=1)

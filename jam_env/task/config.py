@@ -373,12 +373,10 @@ MAX_RESETS_PER_DECISION = 1e8
 #: Same for ``reset()`` (about 50 s): burn-in plus ``history_length`` decisions at the start action; and
 #: for one call of a batch of sub-environments (a reset of every one, or a step at the costliest action).
 MAX_RESETS_PER_RESET = 1e9
-#: Cost per estimated reset used in the messages (an upper figure for a scene that fits in the caches;
-#: larger scenes cost ``simulator.cache_factor`` times more).
+#: Cost per estimated reset used in the messages, an upper figure for a scene that fits in the caches:
+#: burn-ins and decisions both measured 17-19 ns idle (back to back in one process), 50-110 ns with
+#: the 2-core machine loaded 4x over; larger scenes cost ``simulator.cache_factor`` times more.
 NS_PER_RESET = 50.0
-#: A burn-in costs about twice as much per estimated reset as a decision (69-110 ns measured against
-#: 50-55 ns): its steps are the finest allowed and its avalanches small, so the failure steps dominate.
-BURN_IN_COST = 2.0
 #: What the vector env's ``reset`` does in Python per sub-environment (its key, phase and medium from its
 #: own generator: about 200 µs with a medium prior), in spring resets.
 RESET_OVERHEAD = 4000.0
@@ -428,12 +426,10 @@ def decision_work(config: TaskConfig, params: DragParams, K: float, v: float) ->
 
 def medium_reset_work(config: TaskConfig, params: DragParams) -> float:
     """Estimated cost of ``reset()`` in the medium ``params`` (in-cache resets): the burn-in over
-    ``burn_in + 1`` windows at the start ``K`` (``BURN_IN_COST`` per estimated reset), then
-    ``history_length`` decisions at the start action."""
+    ``burn_in + 1`` windows at the start ``K``, then ``history_length`` decisions at the start action."""
     K_start, v_start = start_controls(config)
     window = params.theta_low + params.theta_span
-    burn = BURN_IN_COST * estimated_resets(params, (config.burn_in + 1.0) * window, math.inf)
-    burn *= cache_factor(params.n_springs)
+    burn = estimated_resets(params, (config.burn_in + 1.0) * window, math.inf) * cache_factor(params.n_springs)
     return burn + config.history_length * decision_work(config, params, K_start, v_start)
 
 
@@ -449,10 +445,10 @@ def check_batch_cost(config: TaskConfig, num_envs: int) -> None:
         total = num_envs * each
         if not total <= MAX_RESETS_PER_RESET:
             raise InvalidArgumentError(
-                f"num_envs={num_envs}: {what} is estimated to cost {total:.3g} spring resets (about "
-                f"{seconds(total):.3g} s at {NS_PER_RESET:g} ns each, {each:.3g} per sub-environment), more than "
-                f"{MAX_RESETS_PER_RESET:.0e}; use at most {max(1, int(MAX_RESETS_PER_RESET // each))} "
-                f"sub-environments or cheaper task settings")
+                f"num_envs={num_envs}: {what} is estimated to cost {total:.3g} spring resets of a scene that fits "
+                f"in the caches ({each:.3g} per sub-environment; about {seconds(total):.3g} s at {NS_PER_RESET:g} "
+                f"ns each), more than {limit_text(MAX_RESETS_PER_RESET)}; use at most "
+                f"{max(1, int(MAX_RESETS_PER_RESET // each))} sub-environments or cheaper task settings")
 
 
 def check_derived_scales(config: TaskConfig, params: DragParams) -> None:
@@ -505,22 +501,30 @@ def check_decision_cost(config: TaskConfig, params: DragParams) -> None:
             f"k_t={p.k_t:.3g}) over max_compression_per_step={max_du!r} must be at most "
             f"max_substeps={config.max_substeps}; lower decision_time, K_range[1] or v_range[1], or raise "
             f"max_compression_per_step (default (g1-g0)/k0/{SUBSTEPS_PER_WINDOW:g})")
-    resets = decision_resets(config, p, K_hi, v_hi)
     work = decision_work(config, p, K_hi, v_hi)
     if not work <= MAX_RESETS_PER_DECISION:
         raise InvalidArgumentError(
-            f"a decision at K_max={K_hi!r}, v_max={v_hi!r} (k0={p.k0!r}) is estimated to reset {resets:.3g} springs "
-            f"(about {seconds(work):.3g} s at {NS_PER_RESET * cache_factor(p.n_springs):.3g} ns each in "
-            f"d*H={p.n_springs} springs), more than {MAX_RESETS_PER_DECISION:.0e} of a scene that fits in the "
-            f"caches; lower decision_time (got {config.decision_time!r}), K_range[1], v_range[1] or d*H")
+            f"a decision at K_max={K_hi!r}, v_max={v_hi!r} (k0={p.k0!r}) is estimated to reset "
+            f"{cost_text(work, p.n_springs)}, more than {limit_text(MAX_RESETS_PER_DECISION)}; lower "
+            f"decision_time (got {config.decision_time!r}), K_range[1], v_range[1] or d*H")
     work = medium_reset_work(config, p)
     if not work <= MAX_RESETS_PER_RESET:
         raise InvalidArgumentError(
             f"reset() (burn_in={config.burn_in!r} widths, then history_length={config.history_length} "
-            f"decisions at the start action) is estimated to cost {work:.3g} spring resets of a scene that fits "
-            f"in the caches (about {seconds(work):.3g} s; d*H={p.n_springs} springs cost "
-            f"{cache_factor(p.n_springs):.3g}x as much each), more than {MAX_RESETS_PER_RESET:.0e}; lower burn_in, "
-            f"history_length, decision_time or d*H")
+            f"decisions at the start action) is estimated to reset {cost_text(work, p.n_springs)}, more than "
+            f"{limit_text(MAX_RESETS_PER_RESET)}; lower burn_in, history_length, decision_time or d*H")
+
+
+def cost_text(work: float, n_springs: int) -> str:
+    """``work`` (in-cache resets) in words: the estimated resets and the seconds they take in ``n_springs``."""
+    factor = cache_factor(n_springs)
+    return (f"{work / factor:.3g} springs (about {seconds(work):.3g} s at {NS_PER_RESET * factor:.3g} ns each "
+            f"for d*H={n_springs} springs)")
+
+
+def limit_text(limit: float) -> str:
+    """A cost bound in words."""
+    return f"the bound of about {seconds(limit):.3g} s ({limit:.0e} resets of a scene that fits in the caches)"
 
 
 def check_workspace(config: TaskConfig) -> None:
