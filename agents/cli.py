@@ -202,17 +202,25 @@ def check_out_file(parser: argparse.ArgumentParser, flag: str, value: str | None
 
 
 def task_env_kwargs(parser: argparse.ArgumentParser, task: str, overrides: list[str],
-                    controls: Iterable[str]) -> dict[str, Any]:
-    """The registered task's keyword arguments with ``--env-kwarg`` overrides, checked for every control."""
+                    controls: Iterable[str], num_envs: int = 1) -> dict[str, Any]:
+    """The registered task's keyword arguments with ``--env-kwarg`` overrides, checked for every control
+    (``check_env_kwargs``)."""
     if task not in jam_env.TASK_IDS:
         parser.error(f"--task must be one of {sorted(jam_env.TASK_IDS)}; got {task!r}")
     env_kwargs = {**jam_env.TASK_IDS[task], **parse_env_overrides(overrides)}
+    check_env_kwargs(parser, env_kwargs, controls, num_envs)
+    return env_kwargs
+
+
+def check_env_kwargs(parser: argparse.ArgumentParser, env_kwargs: dict[str, Any], controls: Iterable[str],
+                     num_envs: int = 1) -> None:
+    """The task settings ``env_kwargs`` must be valid for every control, and a vector env of ``num_envs`` of
+    them affordable (``TaskConfig.check_batch_cost``): argparse's error naming ``--env-kwarg`` otherwise."""
     for control in controls:
         try:
-            task_config({**env_kwargs, "control": control})
+            task_config({**env_kwargs, "control": control}).check_batch_cost(num_envs)
         except ValueError as err:
             parser.error(f"--env-kwarg: {err}")
-    return env_kwargs
 
 
 SETTINGS_FILE = "settings.json"

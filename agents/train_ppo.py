@@ -284,8 +284,8 @@ def save_model(out: Path, model, venv) -> None:
 
 @tool_main("python -m agents.train_ppo")
 def main(argv: Sequence[str] | None = None) -> int:
-    from .cli import check_out_dir, check_positive, check_seed, parse_env_overrides
-    from .envs import task_config
+    from .cli import check_env_kwargs, check_out_dir, check_positive, check_seed, parse_env_overrides
+    from .zoo import HyperparamError
 
     docs, default = field_docs(Args), Args()
     parser = argparse.ArgumentParser(prog="python -m agents.train_ppo", description=__doc__.split("\n\n")[0])
@@ -308,11 +308,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     check_out_dir(parser, args.out)
     if not Path(args.hyperparams).is_file():
         parser.error(f"--hyperparams {args.hyperparams!r} is not a file")
-    env_kwargs = parse_env_overrides(args.env_kwarg)
     try:
-        task_config({**env_kwargs, "control": args.control})
-    except ValueError as err:
-        parser.error(f"--env-kwarg: {err}")
+        recipe = Recipe.load(args.hyperparams)
+    except HyperparamError as err:
+        parser.error(str(err))
+    env_kwargs = parse_env_overrides(args.env_kwarg)
+    check_env_kwargs(parser, {**recipe.env_kwargs, **env_kwargs}, [args.control], recipe.n_envs)
     result = train(out=args.out, timesteps=args.timesteps, seed=args.seed, control=args.control,
                    env_kwargs=env_kwargs, resume=args.resume,
                    checkpoint_every=args.checkpoint_every, hyperparams=args.hyperparams,

@@ -174,7 +174,8 @@ _TRAIN_SCRIPT = textwrap.dedent("""
             print("ready", flush=True)
             time.sleep(60)
         t.build_model = build_model
-    else:  # Ctrl-C in the first reset of learn(): 16 sub-environments' burn-ins, ~30 s in one call before
+    else:  # Ctrl-C in the first reset of learn(): 16 sub-environments' burn-ins, 9e8 resets' worth (16 s idle
+        # in one call before)
         reset = JamDragVectorEnv.reset
         def announced(self, **kwargs):
             print("ready", flush=True)
@@ -184,7 +185,7 @@ _TRAIN_SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize(("where", "extra"), [("set-up", []), ("first reset", ["--env-kwarg", "burn_in=23000"])])
+@pytest.mark.parametrize(("where", "extra"), [("set-up", []), ("first reset", ["--env-kwarg", "burn_in=70000"])])
 def test_ctrl_c_exits_130_without_a_traceback(where, extra, tmp_path):
     """Ctrl-C during train_ppo's set-up gave a KeyboardInterrupt traceback."""
     code, latency, err = interrupt(_TRAIN_SCRIPT, where, str(tmp_path / "run"), *extra, delay=1.0, timeout=10.0)

@@ -440,15 +440,18 @@ def check_batch_cost(config: TaskConfig, num_envs: int) -> None:
     bounded by ``check_decision_cost`` already."""
     if num_envs == 1:
         return
-    for what, each in (("a reset() of every sub-environment", config.reset_work + RESET_OVERHEAD),
-                       ("a step of every sub-environment at the costliest action", config.step_work)):
+    for what, each, settings in (
+            ("a reset() of every sub-environment", config.reset_work + RESET_OVERHEAD,
+             "burn_in, history_length, decision_time or d*H"),
+            ("a step of every sub-environment at the costliest action", config.step_work,
+             "decision_time, K_range[1], v_range[1] or d*H")):
         total = num_envs * each
         if not total <= MAX_RESETS_PER_RESET:
             raise InvalidArgumentError(
                 f"num_envs={num_envs}: {what} is estimated to cost {total:.3g} spring resets of a scene that fits "
                 f"in the caches ({each:.3g} per sub-environment; about {seconds(total):.3g} s at {NS_PER_RESET:g} "
                 f"ns each), more than {limit_text(MAX_RESETS_PER_RESET)}; use at most "
-                f"{max(1, int(MAX_RESETS_PER_RESET // each))} sub-environments or cheaper task settings")
+                f"{max(1, int(MAX_RESETS_PER_RESET // each))} sub-environments or lower {settings}")
 
 
 def check_derived_scales(config: TaskConfig, params: DragParams) -> None:
