@@ -48,7 +48,6 @@ adapter (serial kernel, ``VecNormalize``); RLlib's env runners are one process e
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -57,8 +56,11 @@ from typing import Any
 
 import numpy as np
 
+from .cli import check_out_dir, check_seed, tool_main, write_json_atomic
+
 #: The default task (``--task``); RLlib gets it as ``jam_env:<task>``, through which its env runners import jam_env.
 TASK = "JamDrag-v0"
+
 MODULE_PATH = ("learner_group", "learner", "rl_module", "default_policy")
 #: The info keys RLlib's envs report: those that the SB3 adapter reports per step (RLlib's PPO reads none).
 INFO_KEYS = ["force", "mean_force"]
@@ -363,6 +365,7 @@ def throughput_table(doc: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+@tool_main("python -m agents.train_rllib")
 def main(argv: Sequence[str] | None = None) -> int:
     import jam_env
 
@@ -391,26 +394,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         value = getattr(args, flag)
         if value is not None and value < 1:
             parser.error(f"--{flag.replace('_', '-')} must be at least 1; got {value}")
+    check_seed(parser, args)
     setup = ppo_setup()
     if (args.minibatch or setup["minibatch"]) > (args.batch or setup["batch"]):
         parser.error(f"--minibatch {args.minibatch or setup['minibatch']} is larger than --batch "
                      f"{args.batch or setup['batch']}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        parser.error(f"--out {args.out!r} is a file")
+    out = check_out_dir(parser, args.out)
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
-    try:
-        if args.address is not None:
-            from jam_env._ray import probe
+    # Errors found on the way (Ray, the extras) are one line: tool_main.
+    if args.address is not None:
+        from jam_env._ray import probe
 
-            probe(args.address)
-        doc = compare(out=out, setups=args.setups, iterations=args.iterations, env_runners=args.env_runners,
-                      envs_per_runner=args.envs_per_runner, batch=args.batch, minibatch=args.minibatch,
-                      epochs=args.epochs, seed=args.seed, address=args.address, sb3=not args.no_sb3,
-                      task=args.task, log=log)
-    except (ValueError, ImportError, ConnectionError) as err:
-        print(f"python -m agents.train_rllib: error: {err}", file=sys.stderr)
-        return 2
+        probe(args.address)
+    doc = compare(out=out, setups=args.setups, iterations=args.iterations, env_runners=args.env_runners,
+                  envs_per_runner=args.envs_per_runner, batch=args.batch, minibatch=args.minibatch,
+                  epochs=args.epochs, seed=args.seed, address=args.address, sb3=not args.no_sb3,
+                  task=args.task, log=log)
     doc["greedy_return_200"] = greedy_return(doc["checkpoint"], task=args.task)
     print(f"checkpoint: {doc['checkpoint']} (loads back; 200 greedy decisions return {doc['greedy_return_200']:.1f})")
     if "sb3" in doc:
@@ -424,7 +423,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{sb3['training_steps_per_second']:.0f}: ratio {summary['ratio_training']:.2f}")
     doc["table"] = throughput_table(doc)
     print(doc["table"])
-    (out / "rllib.json").write_text(json.dumps(doc, indent=2))
+    write_json_atomic(out / "rllib.json", doc, indent=2)
     return 0
 
 

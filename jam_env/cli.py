@@ -14,11 +14,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ._extras import MissingExtraError, require
+from ._files import output_dir_problem
 
 Runner = Callable[[argparse.Namespace], int]
 #: name -> (one-line help, function that configures the parser and returns the runner)
@@ -43,27 +43,6 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
     return value
-
-
-def output_dir_problem(path: Path) -> str | None:
-    """Why ``path`` cannot be an output directory, or ``None`` if it can.
-
-    It may exist (as a directory) or not: the command creates it and any missing parents.  Refused: a path
-    that is a file, or whose nearest existing ancestor is a file or cannot be written.  Nothing is left
-    behind by the check.
-    """
-    if path.exists() and not path.is_dir():
-        return f"{str(path)!r} exists and is not a directory"
-    ancestor = Path(os.path.abspath(path))
-    while not ancestor.exists() and ancestor != ancestor.parent:
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        return f"{str(ancestor)!r} is not a directory, so {str(path)!r} cannot be created"
-    try:
-        tempfile.TemporaryFile(dir=ancestor).close()  # a real write: permission bits do not bind root
-    except OSError as err:
-        return f"{str(ancestor)!r} is not writable ({err.strerror or err}), so {str(path)!r} cannot be used"
-    return None
 
 
 def output_dir(text: str) -> Path:

@@ -9,11 +9,13 @@ same seed, the same avalanche sequence (see ``tests/test_engine_agreement.py``).
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidArgumentError
 from ..validation import check_int, check_real
 from . import fast, reference
 from .failure_queue import Q_LEN
@@ -166,7 +168,8 @@ class _FastEngine:
         return int(self.istate[fast.I_STEP])
 
     def run(self, K, dU, n_steps, rec: fast.Recording):
-        return fast.fast_run(self._springs(), self.queue, self.medium[0], K, dU, n_steps, rec)
+        steps, n_rec, _ = fast.fast_run(self._springs(), self.queue, self.medium[0], K, dU, n_steps, rec, np.inf)
+        return steps, n_rec
 
     def _u(self) -> float:
         return float(fast.state_compression(self.fstate, self.istate))
@@ -233,15 +236,26 @@ def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, 
 
 _ENGINE_CLASSES = {"fast": _FastEngine, "reference": _ReferenceEngine}
 
-#: Work (estimated spring resets, plus ``EVENT_WORK`` per failure step) of one
-#: compiled call of ``Simulator.advance``: at the measured ~20-60 ns per reset
+#: Work (estimated spring resets, plus ``fast.EVENT_WORK`` per failure step) of one
+#: compiled call of ``Simulator.advance`` and of the envs' long calls, for a scene whose
+#: springs fit in the caches (``cache_factor``): at the measured ~20-60 ns per reset
 #: about 0.2-0.6 s, so that an interrupt lands within about a second.
 WORK_PER_CALL = 1e7
-#: A failure step (queue peek, cascade set-up, record) costs about this many resets.
-EVENT_WORK = 8.0
 #: Resets per unit of loading, in units of ``N / (mean failure compression)``: the
 #: sawtooth resets about 2N springs per cycle; 4 leaves a margin.
 RESETS_PER_LOADING = 4.0
+#: Springs of a scene whose state (eight arrays of N numbers) still fits in a core's caches.
+CACHE_SPRINGS = 1e4
+#: Growth of the cost per reset per decade of springs beyond ``CACHE_SPRINGS`` (measured on
+#: d=1 scenes: 3.3x at N=1e5, 4.6x at 1e6, 6-9x at 1e7 of the cost at N <= 1e4).
+CACHE_GROWTH_PER_DECADE = 2.5
+
+
+def cache_factor(n_springs: int) -> float:
+    """How much more a reset costs in a scene of ``n_springs`` than in one that fits in the caches
+    (1 up to ``CACHE_SPRINGS``, then ``CACHE_GROWTH_PER_DECADE`` more per decade): the springs a
+    cascade touches are spread over arrays that no longer fit."""
+    return 1.0 + CACHE_GROWTH_PER_DECADE * max(0.0, math.log10(n_springs / CACHE_SPRINGS))
 
 
 def estimated_resets(params: DragParams, loading: float, n_steps: float) -> float:
@@ -259,15 +273,16 @@ def resets_per_step(params: DragParams, dU: float) -> float:
 def work_per_step(params: DragParams, dU: float, engine: str = "fast") -> float:
     """Estimated work of one step (in spring resets): resets, failure steps; O(N) sweeps for the reference."""
     resets = resets_per_step(params, dU)
-    work = resets + EVENT_WORK * min(1.0, resets)
+    work = resets + fast.EVENT_WORK * min(1.0, resets)
     if engine == "reference":  # a loading pass and at least one sweep per step, a sweep per failure wave
         work += params.n_springs * (2.0 + min(resets, float(params.n_springs)))
     return work
 
 
 def steps_per_call(params: DragParams, dU: float, engine: str = "fast") -> int:
-    """Steps per compiled call so that each call does about ``WORK_PER_CALL`` (at least 1 step)."""
-    work = work_per_step(params, dU, engine)
+    """Steps per compiled call so that each call takes about as long as ``WORK_PER_CALL`` in a scene
+    that fits in the caches (at least 1 step)."""
+    work = work_per_step(params, dU, engine) * cache_factor(params.n_springs)
     return MAX_STEPS_PER_CALL if work <= 0 else int(max(1.0, min(MAX_STEPS_PER_CALL, WORK_PER_CALL / work)))
 
 
@@ -292,13 +307,13 @@ def _array_shapes(engine: str, n: int) -> dict[str, tuple[int, ...]]:
 
 def _check_seed(seed: Any) -> int:
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= int(seed) < 2**64:
-        raise ValueError(f"seed must be an integer in [0, 2**64 - 1]; got {seed!r}")
+        raise InvalidArgumentError(f"seed must be an integer in [0, 2**64 - 1]; got {seed!r}")
     return int(seed)
 
 
 def _check_engine(engine: Any) -> str:
     if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {ENGINES}; got {engine!r}")
+        raise InvalidArgumentError(f"engine must be one of {ENGINES}; got {engine!r}")
     return engine
 
 
@@ -318,7 +333,7 @@ class Simulator:
 
     def __init__(self, params: DragParams, seed: int = 0, engine: str = "fast") -> None:
         if not isinstance(params, DragParams):
-            raise ValueError(f"params must be a DragParams; got {type(params).__name__}")
+            raise InvalidArgumentError(f"params must be a DragParams; got {type(params).__name__}")
         self.params = params
         self.seed = _check_seed(seed)
         self.engine = _check_engine(engine)
@@ -390,10 +405,10 @@ class Simulator:
         n_steps = check_int("n_steps", n_steps, 0, MAX_STEPS_PER_CALL)
         force_every = check_int("force_every", force_every, 0, MAX_STEPS_PER_CALL)
         if self.step_count + n_steps + force_every > MAX_STEP_COUNT:  # int64 in the kernels
-            raise ValueError(f"n_steps: the step count {self.step_count} + n_steps {n_steps} "
+            raise InvalidArgumentError(f"n_steps: the step count {self.step_count} + n_steps {n_steps} "
                              f"(+ force_every {force_every}) must be at most {MAX_STEP_COUNT}")
         if not isinstance(record_avalanches, bool):
-            raise ValueError(f"record_avalanches must be a bool; got {record_avalanches!r}")
+            raise InvalidArgumentError(f"record_avalanches must be a bool; got {record_avalanches!r}")
         start = self.step_count
         force_origin = start // force_every if force_every else 0
         n_force = (start + n_steps) // force_every - force_origin if force_every else 0

@@ -86,7 +86,7 @@ def make_spaces(config: TaskConfig) -> tuple[spaces.Box, spaces.Box]:
 
 
 def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
-    """The action as float64 of ``shape``; ``ValueError`` for NaN/inf or a wrong shape/dtype.
+    """The action as float64 of ``shape``; ``InvalidArgumentError`` for NaN/inf or a wrong shape/dtype.
 
     Any real dtype is accepted (and cast to float64).  Besides the exact ``shape``, only
     the unambiguous spellings of a one-dimensional control are accepted: a scalar for
@@ -103,16 +103,16 @@ def check_action(action: Any, shape: tuple[int, ...], name: str = "action") -> n
                 return array if array.flags.writeable else array.copy()
     array = np.asarray(action)
     if array.dtype.kind not in "fiu" or array.dtype == np.bool_:
-        raise ValueError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
+        raise InvalidArgumentError(f"{name} must be a real-valued array of shape {shape}; got dtype {array.dtype}")
     if array.shape != shape:
         if (shape == (1,) and array.ndim == 0) or (len(shape) == 2 and shape[1] == 1
                                                   and array.shape == shape[:1]):
             array = array.reshape(shape)
         else:
-            raise ValueError(f"{name} must have shape {shape}; got {array.shape}")
+            raise InvalidArgumentError(f"{name} must have shape {shape}; got {array.shape}")
     array = np.ascontiguousarray(array, dtype=np.float64)
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite (NaN and inf are refused); got {array!r}")
+        raise InvalidArgumentError(f"{name} must be finite (NaN and inf are refused); got {array!r}")
     # One compiled kernel for every input: numba specialises on layout and on read-only arrays.
     return array if array.flags.writeable else array.copy()
 
@@ -121,19 +121,19 @@ _FAST_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 def check_seed(seed: Any, name: str = "seed") -> int | None:
-    """``seed`` as a non-negative int or None; ``ValueError`` naming ``name`` otherwise (bools refused)."""
+    """``seed`` as a non-negative int or None; ``InvalidArgumentError`` naming ``name`` otherwise (bools refused)."""
     if seed is None:
         return None
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral):
         raise InvalidArgumentError(f"{name} must be None or a non-negative int; got {seed!r} of type "
                                    f"{type(seed).__name__}")
     if seed < 0:
-        raise ValueError(f"{name} must be None or a non-negative int; got {seed!r}")
+        raise InvalidArgumentError(f"{name} must be None or a non-negative int; got {seed!r}")
     return int(seed)
 
 
 def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]:
-    """``options`` as a dict (None: empty); ``ValueError`` for another type or unknown keys."""
+    """``options`` as a dict (None: empty); ``InvalidArgumentError`` for another type or unknown keys."""
     if options is None:
         return {}
     if not isinstance(options, dict):
@@ -141,7 +141,7 @@ def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]
                                    f"{type(options).__name__}")
     unknown = [key for key in options if key not in allowed]
     if unknown:
-        raise ValueError(f"options has unknown keys {unknown!r}; allowed: {list(allowed)}")
+        raise InvalidArgumentError(f"options has unknown keys {unknown!r}; allowed: {list(allowed)}")
     return options
 
 
@@ -183,6 +183,22 @@ def medium_option(config: TaskConfig, options: dict[str, Any], num_envs: int | N
     if num_envs is None:
         return chosen[0]
     return chosen
+
+
+def adopt_state(env: Any, restored: Any, fixed: tuple[str, ...]) -> None:
+    """``env.set_state``: ``env`` becomes ``restored`` (built by ``from_state``), keeping its registration.
+
+    ``ValueError``, and ``env`` unchanged, if ``restored`` has another configuration, render mode or
+    any other attribute in ``fixed``: its spaces would change under the wrappers of ``gym.make``.
+    """
+    for name in ("config", "render_mode", *fixed):
+        if getattr(restored, name) != getattr(env, name):
+            what = "state['batch']['config']" if name == "config" else f"state's {name} {getattr(restored, name)!r}"
+            raise ValueError(f"{what} differs from this env's; use {type(env).__name__}.from_state to build an env "
+                             f"of that configuration")
+    spec = env.spec
+    env.__dict__.update(restored.__dict__)
+    env.spec = spec
 
 
 def restore_generator(state: Any) -> np.random.Generator | None:

@@ -12,13 +12,15 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from ..engine import batch
+from ..engine.decision import MODE_RESET, MODE_SKIP, MODE_STEP
 from ..engine.rng import seed_key
-from ..engine.state import MAX_COUNTER, read_env_state
+from ..engine.state import MAX_COUNTER, check_field, read_env_state
 from ..errors import InvalidArgumentError
 from ..validation import check_int as _check_int
 from .common import (
     INFO_KEYS,
     RESET_INFO_KEYS,
+    adopt_state,
     check_action,
     check_info_keys,
     check_options,
@@ -38,11 +40,13 @@ from .kernel_choice import (
     usable_threads,
 )
 
-MODE_SKIP, MODE_STEP, MODE_RESET = 0, 1, 2
 #: Keyword arguments of the vector env that are not task settings (``TaskConfig``).
 VECTOR_ONLY_KWARGS = ("parallel", "autoreset_mode", "info_keys")
 VECTOR_STATE_FORMAT = "jam_env.JamDragVectorEnv"
 VECTOR_STATE_VERSION = 1
+#: The keys of a saved vector env (``get_state``).
+VECTOR_STATE_KEYS = ("format", "version", "max_episode_steps", "render_mode", "parallel", "has_reset",
+                     "autoreset_mode", "info_keys", "elapsed", "autoreset", "np_random", "batch")
 
 
 class JamDragVectorEnv(gym.vector.VectorEnv):
@@ -97,12 +101,10 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                  render_mode: str | None = None, parallel: bool | str = "auto",
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, info_keys: list[str] | None = None,
                  **kwargs: Any) -> None:
-        self.num_envs = _check_int("num_envs", num_envs, 1, 1 << 20)
-        if max_episode_steps is not None:
-            max_episode_steps = _check_int("max_episode_steps", max_episode_steps, 1, 1 << 62)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array' for the vector env; got {render_mode!r}")
-        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+        self._num_envs = _check_int("num_envs", num_envs, 1, 1 << 20)
+        self.max_episode_steps = max_episode_steps  # checked by the setter
+        check_vector_render_mode(render_mode)
+        self._autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.info_keys = check_info_keys(info_keys)
         keys = INFO_KEYS if self.info_keys is None else self.info_keys
         self._info_keys, self._info_columns = keys, [INFO_KEYS.index(key) for key in keys]
@@ -112,15 +114,14 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             self.config = TaskConfig.from_kwargs(**kwargs)
         except TypeError as err:  # an unknown keyword: both a TypeError and a ValueError
             raise InvalidArgumentError(f"JamDragVectorEnv: {err}") from None
-        self.parallel = check_parallel(parallel)
+        self._parallel = check_parallel(parallel)
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
         self._kernel = choose_kernel(self.parallel, self.num_envs)
-        self.max_episode_steps = max_episode_steps
-        self.render_mode = render_mode
+        self._render_mode = render_mode
+        self._batch = batch.DragBatch(self.config, self.num_envs)  # first: it refuses a batch too large or costly
         self.single_action_space, self.single_observation_space = make_spaces(self.config)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self._batch = batch.DragBatch(self.config, self.num_envs)
         self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
@@ -131,6 +132,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         # because numba compiles a separate kernel for read-only arrays.
         self._step_modes = np.full(self.num_envs, MODE_STEP, dtype=np.int8)
         self._zero_phases = np.zeros(self.num_envs)
+        self._plain_step_work = self.num_envs * self.config.step_work  # estimated, at the costliest action
         self._all_envs = np.ones(self.num_envs, dtype=np.bool_)
         self._no_envs = np.zeros(self.num_envs, dtype=np.bool_)
         for constant in (self._all_envs, self._no_envs):
@@ -140,6 +142,37 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             from .render import Renderer
 
             self._renderers = [Renderer(self.config) for _ in range(self.num_envs)]
+
+    # ------------------------------------------------------------ settings
+    # Fixed at construction (the batch, the spaces, the kernel and the renderers are built for them),
+    # except the time limit, which is checked as the constructor checks it.
+    @property
+    def num_envs(self) -> int:
+        """Number of sub-environments."""
+        return self._num_envs
+
+    @property
+    def autoreset_mode(self) -> AutoresetMode:
+        """How a finished sub-environment is reset (also ``metadata["autoreset_mode"]``)."""
+        return self._autoreset_mode
+
+    @property
+    def parallel(self) -> bool | str:
+        """The kernel setting: ``True``, ``False`` or ``"auto"``."""
+        return self._parallel
+
+    @property
+    def render_mode(self) -> str | None:
+        return self._render_mode
+
+    @property
+    def max_episode_steps(self) -> int | None:
+        """Truncation after this many decisions (None: never); may be changed between steps."""
+        return self._max_episode_steps
+
+    @max_episode_steps.setter
+    def max_episode_steps(self, value: int | None) -> None:
+        self._max_episode_steps = check_episode_limit(value)
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -156,12 +189,19 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 raise InvalidArgumentError(f"options['reset_mask'] must be a numpy bool array of shape "
                                            f"({self.num_envs},); got {mask!r}")
             if mask.shape != (self.num_envs,):
-                raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},); got {mask.shape}")
+                raise InvalidArgumentError(f"options['reset_mask'] must have shape ({self.num_envs},); got "
+                                           f"{mask.shape}")
         seeds = self._check_seeds(seed)
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
+        try:
+            self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
+        except BaseException:  # Ctrl-C part-way: some sub-environments are half reset; all must be reset again
+            self._has_reset = False
+            self._elapsed[:] = 0
+            self._autoreset[:] = False
+            raise
         self._elapsed[mask] = 0
         self._autoreset = self._autoreset & ~mask
         self._has_reset = True
@@ -256,33 +296,51 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
     @classmethod
     def from_state(cls, state: Any) -> JamDragVectorEnv:
-        """Rebuild from ``get_state()``; ``ValueError`` if the mapping is corrupt or incompatible."""
-        b, has_reset = read_env_state(state, VECTOR_STATE_FORMAT, VECTOR_STATE_VERSION)
-        try:
-            venv = cls(b.num_envs, max_episode_steps=state.get("max_episode_steps"),
-                       render_mode=state.get("render_mode"), parallel=state.get("parallel"),
-                       autoreset_mode=state.get("autoreset_mode", AutoresetMode.NEXT_STEP.value),
-                       info_keys=state.get("info_keys"), **b.config.to_kwargs())
-        except ValueError as err:
-            raise ValueError(f"state: {err}") from None
-        venv._batch = b
+        """Rebuild from ``get_state()``; ``ValueError`` naming the field if the mapping is corrupt or
+        incompatible (every field is checked as the constructor checks its argument)."""
+        b, has_reset = read_env_state(state, VECTOR_STATE_FORMAT, VECTOR_STATE_VERSION, VECTOR_STATE_KEYS)
+        n = b.num_envs
+        settings = {name: check_field(state, name, check) for name, check in (
+            ("max_episode_steps", check_episode_limit), ("render_mode", check_vector_render_mode),
+            ("parallel", check_parallel), ("autoreset_mode", check_autoreset_mode), ("info_keys", check_info_keys))}
+        flags = {}
         for name, dtype in (("elapsed", np.int64), ("autoreset", np.bool_)):
-            value = state.get(name)
-            if not isinstance(value, np.ndarray) or value.shape != (b.num_envs,) or value.dtype != dtype:
-                raise ValueError(f"state[{name!r}] must be a {np.dtype(dtype)} array of shape ({b.num_envs},)")
-            setattr(venv, f"_{name}", value.copy())
-        limit = MAX_COUNTER if venv.max_episode_steps is None else venv.max_episode_steps
-        if np.any(venv._elapsed < 0) or np.any(venv._elapsed > limit):
+            value = state[name]
+            if not isinstance(value, np.ndarray) or value.shape != (n,) or value.dtype != dtype:
+                raise ValueError(f"state[{name!r}] must be a {np.dtype(dtype)} array of shape ({n},)")
+            flags[name] = value.copy()
+        limit = MAX_COUNTER if settings["max_episode_steps"] is None else settings["max_episode_steps"]
+        if np.any(flags["elapsed"] < 0) or np.any(flags["elapsed"] > limit):
             raise ValueError(f"state['elapsed'] must lie in [0, {limit}] (max_episode_steps)")
-        rngs = state.get("np_random")
-        if not isinstance(rngs, list) or len(rngs) != b.num_envs:
-            raise ValueError(f"state['np_random'] must be a list of {b.num_envs} generator states")
-        venv._rngs = [restore_generator(r) for r in rngs]
+        if not has_reset and (flags["elapsed"].any() or flags["autoreset"].any()):
+            raise ValueError("state['elapsed'] and state['autoreset'] must be 0 and False before the first reset")
+        if settings["autoreset_mode"] == AutoresetMode.SAME_STEP and flags["autoreset"].any():
+            raise ValueError("state['autoreset'] must be all False in autoreset_mode SameStep (a finished "
+                             "sub-environment is reset within its step)")
+        rngs = state["np_random"]
+        if not isinstance(rngs, list) or len(rngs) != n:
+            raise ValueError(f"state['np_random'] must be a list of {n} generator states")
+        rngs = [restore_generator(r) for r in rngs]
+        if any(rng is None for rng in rngs):
+            raise ValueError("state['np_random'] must hold a generator state for every sub-environment")
+        venv = cls(n, **settings, **b.config.to_kwargs())
+        venv._batch = b
+        venv._elapsed, venv._autoreset = flags["elapsed"], flags["autoreset"]
+        venv._rngs = rngs
         venv._has_reset = has_reset
         if venv._renderers is not None and has_reset:
             for e, renderer in enumerate(venv._renderers):
                 renderer.reset(b, e)
         return venv
+
+    def set_state(self, state: Any) -> None:
+        """Restore ``get_state()`` of a vector env of the same configuration, number of sub-environments,
+        autoreset mode and render mode (the time limit and the kernel setting come from the state).
+
+        ``ValueError`` (and nothing changed) if the state is corrupt or of another configuration;
+        ``from_state`` builds a new vector env of any configuration.
+        """
+        adopt_state(self, JamDragVectorEnv.from_state(state), ("num_envs", "autoreset_mode", "info_keys"))
 
     def __getstate__(self) -> dict[str, Any]:
         return self.get_state()
@@ -305,7 +363,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             raise InvalidArgumentError(f"seed must be None, a non-negative int or a list of {n} seeds; got "
                                        f"{seed!r} of type {type(seed).__name__}")
         if len(seed) != n:
-            raise ValueError(f"seed must be an int or a list of {n} seeds; got a list of {len(seed)}")
+            raise InvalidArgumentError(f"seed must be an int or a list of {n} seeds; got a list of {len(seed)}")
         return [check_seed(s, f"seed[{i}]") for i, s in enumerate(seed)]
 
     def _report(self, stepped: np.ndarray, reset: np.ndarray) -> dict[str, np.ndarray]:
@@ -341,16 +399,21 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 medium = fixed_medium[e] if fixed_medium is not None else self.config.draw_medium(rng)
                 if medium is not None:
                     b.set_medium(e, medium)
-        args = b.kernel_args(actions, mode, phases)
-        if isinstance(self._kernel, AdaptiveKernel):
-            self._kernel(*args, comparable=plain_step)  # only plain steps are timed: a reset costs many steps
-        else:
-            self._kernel(*args)
+        work = self._plain_step_work if plain_step else (
+            len(reset_envs) * self.config.reset_work + np.count_nonzero(mode == MODE_STEP) * self.config.step_work)
+        b.run(self._call_kernel, actions, mode, phases, work, comparable=plain_step)  # split if long
         if self._renderers is not None:
             for e in reset_envs:
                 self._renderers[e].reset(b, e)
             for e in np.flatnonzero(mode == MODE_STEP):
                 self._renderers[e].record(b, e)
+
+    def _call_kernel(self, args: tuple, comparable: bool) -> None:
+        """One batch-kernel call; ``comparable`` calls (plain steps) may be timed by the kernel choice."""
+        if isinstance(self._kernel, AdaptiveKernel):
+            self._kernel(*args, comparable=comparable)  # a reset costs many steps' work: not timed
+        else:
+            self._kernel(*args)
 
     def _infos(self, mask: np.ndarray) -> dict[str, np.ndarray]:
         # Every value is a row of one fresh array (the info table, transposed) and every mask a row of
@@ -381,8 +444,20 @@ def choose_kernel(parallel: bool | str, num_envs: int):
     return ThreadedKernel(batch.batch_step_serial, batch.batch_step) if parallel else batch.batch_step_serial
 
 
+def check_vector_render_mode(render_mode: Any) -> str | None:
+    """The vector env's ``render_mode``: None or ``"rgb_array"``; ``InvalidArgumentError`` otherwise."""
+    if render_mode is not None and render_mode not in JamDragVectorEnv.metadata["render_modes"]:
+        raise InvalidArgumentError(f"render_mode must be None or 'rgb_array' for the vector env; got {render_mode!r}")
+    return render_mode
+
+
+def check_episode_limit(value: Any) -> int | None:
+    """``max_episode_steps``: None (no time limit) or an int in ``[1, 2**62]``; ``InvalidArgumentError`` otherwise."""
+    return None if value is None else _check_int("max_episode_steps", value, 1, 1 << 62)
+
+
 def check_autoreset_mode(mode: Any) -> AutoresetMode:
-    """``mode`` as an ``AutoresetMode`` (or its string value); ``ValueError`` otherwise."""
+    """``mode`` as an ``AutoresetMode`` (or its string value); ``InvalidArgumentError`` otherwise."""
     if isinstance(mode, AutoresetMode):
         return mode
     allowed = [m.value for m in AutoresetMode]
@@ -391,4 +466,5 @@ def check_autoreset_mode(mode: Any) -> AutoresetMode:
     try:
         return AutoresetMode(mode)
     except ValueError:
-        raise ValueError(f"autoreset_mode must be an AutoresetMode or one of {allowed}; got {mode!r}") from None
+        raise InvalidArgumentError(f"autoreset_mode must be an AutoresetMode or one of {allowed}; got {mode!r}") \
+            from None
