@@ -7,8 +7,9 @@
   scores grouped by task, resampling runs *within* each task (rliable's
   "stratified bootstrap", Agarwal et al., NeurIPS 2021), computed here so that it is
   deterministic and tested against exact cases (``tests/test_aggregate.py``);
-* ``gain_share``: ``(learned - constant)/(oracle - constant)`` with a bootstrap
-  interval over paired episodes.
+* ``paired_share``: ``(learned - constant)/(bound - constant)`` over paired episodes (the same
+  medium and seed), with a bootstrap within media; ``seed_share`` the same over training seeds;
+* ``stratified_mean_ci``: a mean with a bootstrap interval within media.
 """
 
 from __future__ import annotations
@@ -64,30 +65,34 @@ def stratified_bootstrap_ci(scores: Mapping[str, Sequence[float]], statistic: Ca
     return float(point), float(np.quantile(values, alpha)), float(np.quantile(values, 1.0 - alpha))
 
 
-def gain_share(learned: Sequence[float], constant: Sequence[float], oracle: Sequence[float], *,
-               learned_statistic: Callable[[np.ndarray], float] = np.mean, reps: int = 2000, level: float = 0.95,
-               seed: int = 0) -> tuple[float, float, float]:
-    """Share of the oracle's gain over the constant that the learned controller reaches.
+def seed_share(learned: Sequence[Sequence[float]], constant: Sequence[float], bound: Sequence[float],
+               strata: Sequence[Any], *, statistic: Callable[[np.ndarray], float] = iqm, reps: int = 2000,
+               level: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
+    """Share of the gap between ``constant`` and ``bound`` that learned controllers trained on several seeds
+    reach: ``statistic`` over seeds of each seed's paired share ``mean(learned_s - constant)/mean(bound -
+    constant)``, every seed playing the same episodes as the two references (``learned``: seeds x episodes).
 
-    ``(S(learned) - mean(constant))/(mean(oracle) - mean(constant))`` with ``S`` the
-    ``learned_statistic`` (the mean over episodes, or ``iqm`` over training seeds'
-    returns), and a percentile bootstrap interval that resamples each of the three
-    arrays separately.  NaNs when the oracle does not beat the constant (no gain to share).
+    The interval is a two-level bootstrap: each replicate resamples the seeds, and whole episodes within
+    each stratum (one pick shared by every seed and both references, so the pairing is kept).  NaNs when
+    the bound does not beat the constant.
     """
-    a, c, o = (np.asarray(x, dtype=np.float64).ravel() for x in (learned, constant, oracle))
-    if a.size == 0 or c.size == 0 or o.size == 0:
-        raise ValueError("learned, constant and oracle each need at least one score")
-    denominator = o.mean() - c.mean()
-    if not denominator > 0:
+    a = np.asarray(learned, dtype=np.float64)
+    c, b = (np.asarray(x, dtype=np.float64).ravel() for x in (constant, bound))
+    s = np.asarray(strata)
+    if a.ndim != 2 or a.shape[0] == 0 or not (a.shape[1] == c.size == b.size == s.size) or c.size == 0:
+        raise ValueError("learned must be seeds x episodes, paired with constant, bound and strata, non-empty")
+    if not (b - c).mean() > 0:
         return float("nan"), float("nan"), float("nan")
-    point = (learned_statistic(a) - c.mean()) / denominator
+    point = statistic((a - c).mean(axis=1) / (b - c).mean())
+    index = [np.flatnonzero(s == u) for u in np.unique(s)]
     rng = np.random.default_rng(seed)
     values = []
     for _ in range(reps):
-        ra, rc, ro = (x[rng.integers(0, x.size, x.size)] for x in (a, c, o))
-        d = ro.mean() - rc.mean()
+        pick = np.concatenate([g[rng.integers(0, g.size, g.size)] for g in index])
+        seeds = rng.integers(0, a.shape[0], a.shape[0])
+        d = (b[pick] - c[pick]).mean()
         if d > 0:
-            values.append((learned_statistic(ra) - rc.mean()) / d)
+            values.append(statistic((a[np.ix_(seeds, pick)] - c[pick]).mean(axis=1) / d))
     if not values:
         return float(point), float("nan"), float("nan")
     alpha = (1.0 - level) / 2.0

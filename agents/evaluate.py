@@ -43,7 +43,7 @@ from .baselines import (
     sweep_constant,
     tune_threshold_rule,
 )
-from .cli import parse_env_overrides
+from .cli import parse_env_overrides, tool_main
 from .envs import task_config
 from .media import (
     EVAL_OFFSET,
@@ -383,6 +383,7 @@ def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200)
     plt.close(fig)
 
 
+@tool_main("python -m agents.evaluate")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", default=None, help="training output DIR (model.zip, vecnormalize.pkl)")

@@ -34,7 +34,7 @@ from pathlib import Path
 import jam_env
 
 from .aggregate import stratified_mean_ci
-from .cli import check_out_dir, check_positive, task_env_kwargs
+from .cli import check_out_dir, check_positive, task_env_kwargs, tool_main
 from .evaluate import EVAL_SEED, evaluate, has_prior, markdown_table, oracle_settings, plot_traces, tune_baselines
 from .figures import plot_constant_returns, plot_first_decisions, plot_settled_K
 from .media import ConstantTable
@@ -108,6 +108,7 @@ def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
     return task_env_kwargs(parser, args.task, args.env_kwarg, args.control)
 
 
+@tool_main("python -m agents.main")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.main", description=__doc__.split("\n\n")[0])
     budget = {name: f"default {'the task' + chr(39) + 's' if full is None else full}, with --smoke {smoke}"

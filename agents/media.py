@@ -33,6 +33,7 @@ import jam_env
 from jam_env.engine.observation import feature_slices, latest_index
 
 from .baselines import Controller, run_episodes
+from .cli import tool_main
 from .envs import task_config
 
 #: Where in each bin of log k0 the tuning media and the evaluation media sit.
@@ -321,6 +322,7 @@ def weight_study(table: ConstantTable, slip_weights: Sequence[float]) -> list[di
     return rows
 
 
+@tool_main("python -m agents.media")
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m agents.media``: the measurement that fixed ``JamDrag-v0``'s reward and ``K_range``."""
     import argparse

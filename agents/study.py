@@ -27,7 +27,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +35,9 @@ import numpy as np
 
 import jam_env
 
-from .aggregate import gain_share, iqm, stratified_bootstrap_ci
+from .aggregate import iqm, seed_share, stratified_bootstrap_ci
 from .baselines import run_episodes
-from .cli import check_out_dir, check_positive, claim_results_dir, task_env_kwargs, write_json_atomic
+from .cli import check_out_dir, check_positive, claim_results_dir, task_env_kwargs, tool_main, write_json_atomic
 from .evaluate import EVAL_SEED, evaluate, evaluation_media, oracle_settings, summarise, tune_baselines
 from .models import PolicyController
 from .train_ppo import train
@@ -74,6 +74,38 @@ def _train_one(job: dict[str, Any]) -> dict[str, Any]:
     return {"seed": job["seed"], "seconds": time.perf_counter() - t0, "steps_per_second": result["steps_per_second"]}
 
 
+#: Seconds between the progress lines of the trainings still running.
+PROGRESS_EVERY = 60.0
+
+
+def _steps_done(seed_dir: Path) -> int:
+    """The step count of a training's last checkpoint (0 before the first)."""
+    try:
+        return int(json.loads((seed_dir / "checkpoint" / "state.json").read_text())["num_timesteps"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+
+
+def _train_all(todo: list[dict[str, Any]], workers: int, log=print, train_one=_train_one) -> None:
+    """Train the jobs in spawned processes, ``workers`` at a time, with one line per finished seed and,
+    every ``PROGRESS_EVERY`` s, one line with the checkpointed steps of the seeds still training."""
+    # Fresh interpreters: a forked worker inherits this process's thread pools (numba's and
+    # torch's OpenMP), which are not fork-safe once an evaluation has started them.
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=spawn) as pool:
+        pending = {pool.submit(train_one, job): job for job in todo}
+        while pending:
+            done, _ = wait(pending, timeout=PROGRESS_EVERY, return_when=FIRST_COMPLETED)
+            for future in done:
+                result = future.result()
+                pending.pop(future)
+                log(f"   seed {result['seed']}: {result['seconds']:.0f} s ({result['steps_per_second']:.0f} steps/s)")
+            if not done:
+                running = [f"seed {job['seed']} {_steps_done(Path(job['out'])) / job['timesteps']:.0%}"
+                           for job in pending.values()]
+                log("   training: " + ", ".join(running))
+
+
 def _cached(path: Path, make) -> Any:
     if path.exists():
         try:
@@ -96,12 +128,7 @@ def study_control(out: Path, control: str, settings: dict[str, Any], seeds: Sequ
         f"({settings['timesteps']} steps each, {workers} at a time)")
     t0 = time.perf_counter()
     if todo:
-        # Fresh interpreters: a forked worker inherits this process's thread pools (numba's and
-        # torch's OpenMP), which are not fork-safe once the evaluation above has started them.
-        spawn = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=spawn) as pool:
-            for done in pool.map(_train_one, todo):
-                log(f"   seed {done['seed']}: {done['seconds']:.0f} s ({done['steps_per_second']:.0f} steps/s)")
+        _train_all(todo, workers, log)
     train_seconds = time.perf_counter() - t0
     n_ep = settings["episodes"]
     baselines = _cached(out / f"baselines_{control}.json", lambda: tune_baselines(
@@ -128,8 +155,10 @@ def study_control(out: Path, control: str, settings: dict[str, Any], seeds: Sequ
     ctrl = reference["controllers"]
     bound = reference.get("shares", {}).get("bound")
     if bound is not None:
-        share = gain_share(seed_returns, ctrl["best constant"]["returns"]["values"],
-                           ctrl[bound]["returns"]["values"], learned_statistic=iqm)
+        bound_values = ctrl[bound]["returns"]["values"]  # the oracle may play only the first episodes
+        n = len(bound_values)
+        share = seed_share([r["returns"]["values"][:n] for r in per_seed],
+                           ctrl["best constant"]["returns"]["values"][:n], bound_values, strata[:n])
         result["ppo_share_of_gap"] = {"bound": bound, "point": share[0], "ci95": [share[1], share[2]]}
     for metric in ("work_per_distance", "spanning_per_distance", "slip_per_spanning", "relative_advance",
                    "stop_travel", "cylinder_range", "terminated"):
@@ -194,6 +223,11 @@ def markdown(report: dict[str, Any]) -> str:
 
 
 def plot_study(report: dict[str, Any], out: Path) -> None:
+    """``study_<control>.png``: return and drag work per distance of every controller and each PPO seed.
+
+    The axes are zoomed on the range between the best constant and the best of the others, where the
+    controllers differ; a controller far outside it is drawn at the edge with its value written beside.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -201,26 +235,45 @@ def plot_study(report: dict[str, Any], out: Path) -> None:
 
     for control, r in report["controls"].items():
         ctrl = r["reference"]["controllers"]
-        fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-        for ax, metric, label in ((axes[0], "returns", "held-out episode return"),
-                                  (axes[1], "work_per_distance", "excess drag work per relative distance")):
-            names = [n for n in ("best constant", "threshold rule", "probe-then-commit rule", "clairvoyant constant",
-                                 "oracle") if n in ctrl]
-            for i, name in enumerate(names):
-                m = ctrl[name][metric]
-                ax.errorbar([m["mean"]], [i], xerr=[[m["mean"] - m["ci95"][0]], [m["ci95"][1] - m["mean"]]],
-                            fmt="s", color="C1", capsize=4)
+        names = [n for n in ("best constant", "threshold rule", "probe-then-commit rule", "clairvoyant constant",
+                             "oracle", "workspace pull") if n in ctrl]
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+        for ax, metric, label, spec in ((axes[0], "returns", "held-out episode return (higher is better)", ".1f"),
+                                        (axes[1], "work_per_distance",
+                                         "excess drag work per cell of relative advance (lower is better)", ".3f")):
+            means = {n: ctrl[n][metric]["mean"] for n in names if ctrl[n][metric]["mean"] is not None}
             seeds = [s[metric]["mean"] for s in r["per_seed"] if s[metric]["mean"] is not None]
-            ax.plot(seeds, [len(names)] * len(seeds), "o", color="C0", alpha=0.7, label="PPO seeds")
-            ax.set_yticks(range(len(names) + 1), [*names, "PPO (each seed)"])
+            core = [means[n] for n in means if n != "threshold rule"] + seeds
+            span = max(max(core) - min(core), 1e-12)
+            lo, hi = min(core) - 0.25 * span, max(core) + 0.25 * span
+            for i, name in enumerate(names):
+                if name not in means:
+                    continue
+                m = ctrl[name][metric]
+                if lo <= m["mean"] <= hi:
+                    ax.errorbar([m["mean"]], [i], xerr=[[m["mean"] - m["ci95"][0]], [m["ci95"][1] - m["mean"]]],
+                                fmt="s", color="C1", capsize=4)
+                else:  # off the zoomed axis: at the edge, with its value
+                    edge, marker, align = (lo, "<", "left") if m["mean"] < lo else (hi, ">", "right")
+                    ax.plot([edge], [i], marker, color="C1", markersize=9, clip_on=False)
+                    ax.annotate(f"{m['mean']:{spec}} (off scale)", (edge, i), xytext=(8 if align == "left" else -8, 6),
+                                textcoords="offset points", ha=align, fontsize=9)
+            ax.plot(seeds, [len(names)] * len(seeds), "o", color="C0", alpha=0.7)
+            ax.set_xlim(lo, hi)
+            n_ep = report["settings"]["episodes"]
+            ticks = [n if ctrl[n].get("episodes", n_ep) == n_ep else f"{n} ({ctrl[n]['episodes']} episodes)"
+                     for n in names]
+            ax.set_yticks(range(len(names) + 1), [*ticks, f"PPO ({len(seeds)} seeds)"])
             ax.set_xlabel(label)
             ax.grid(axis="x", alpha=0.3)
-        axes[0].set_title(f"control={control}: means with 95% intervals", loc="left")
+        fig.suptitle(f"{report['settings']['task']}, control={control}: held-out means with 95% intervals "
+                     f"({report['settings']['episodes']} episodes; PPO: one point per training seed)")
         fig.tight_layout()
         fig.savefig(out / f"study_{control}.png", dpi=110)
         plt.close(fig)
 
 
+@tool_main("python -m agents.study")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.study", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/study", help="study directory (resumable)")
@@ -259,7 +312,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                               "settings": settings, "seeds": seeds, "controls": {}}
     try:
         for control in args.control:
-            report["controls"][control] = study_control(out, control, settings, seeds, args.workers)
+            report["controls"][control] = study_control(out, control, settings, seeds, args.workers,
+                                                        log=lambda line: print(line, flush=True))
     except StudyDirError as err:
         print(f"python -m agents.study: error: {err}", file=sys.stderr)
         return 2

@@ -22,7 +22,7 @@ from typing import Any
 
 import jam_env
 
-from .cli import check_out_dir
+from .cli import check_out_dir, tool_main
 from .envs import task_config
 from .evaluate import EVAL_SEED, evaluate, markdown_table, tune_baselines
 
@@ -42,6 +42,7 @@ VARIANTS: dict[str, tuple[dict[str, Any], str]] = {
 }
 
 
+@tool_main("python -m agents.variants")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.variants", description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/variants", help="output directory")

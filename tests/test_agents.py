@@ -332,3 +332,26 @@ def test_study_trains_in_workers_after_the_thread_pool_started(tmp_path):
         assert (out / f"ppo_stiffness_seed{record['seed']}" / "model.zip").is_file()
         assert record["episodes"] == 2 and np.isfinite(record["returns"]["mean"])
     assert "NaN" not in json.dumps(report)
+
+
+def fake_training(job):
+    """A stand-in for one PPO training: checkpoints half its steps, waits, then finishes."""
+    checkpoint = Path(job["out"]) / "checkpoint"
+    checkpoint.mkdir(parents=True)
+    (checkpoint / "state.json").write_text(json.dumps({"num_timesteps": job["timesteps"] // 2}))
+    time.sleep(job["sleep"])
+    return {"seed": job["seed"], "seconds": job["sleep"], "steps_per_second": 1.0}
+
+
+def test_the_study_reports_the_progress_of_its_trainings(tmp_path, monkeypatch):
+    import agents.study as study
+
+    monkeypatch.setattr(study, "PROGRESS_EVERY", 0.2)
+    jobs = [{"out": str(tmp_path / f"seed{s}"), "timesteps": 1000, "seed": s, "sleep": 1.5 + s} for s in (0, 1)]
+    lines = []
+    study._train_all(jobs, workers=2, log=lines.append, train_one=fake_training)
+    progress = [line for line in lines if line.startswith("   training: ")]
+    assert progress and any("seed 1 50%" in line for line in progress), lines
+    assert [line for line in lines if line.startswith("   seed ")] == ["   seed 0: 2 s (1 steps/s)",
+                                                                       "   seed 1: 2 s (1 steps/s)"]
+    assert study._steps_done(tmp_path / "no such seed") == 0

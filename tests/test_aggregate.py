@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.aggregate import gain_share, iqm, mean_ci, stratified_bootstrap_ci
+from agents.aggregate import iqm, mean_ci, stratified_bootstrap_ci
 
 
 def test_iqm_is_the_mean_of_the_middle_half():
@@ -47,15 +47,24 @@ def test_stratified_bootstrap_resamples_within_tasks():
         stratified_bootstrap_ci({"a": []})
 
 
-def test_gain_share_on_known_cases():
-    constant = [0.0, 0.0, 0.0]
-    oracle = [10.0, 10.0, 10.0]
-    assert gain_share([5.0, 5.0], constant, oracle) == (0.5, 0.5, 0.5)
-    assert gain_share([10.0], constant, oracle)[0] == 1.0
-    assert gain_share([0.0], constant, oracle)[0] == 0.0
-    assert all(np.isnan(gain_share([1.0], oracle, constant)))  # the oracle does not beat the constant
-    point, lo, hi = gain_share([4.0, 6.0, 5.0, 5.0], constant, oracle, seed=0)
-    assert point == 0.5 and lo < 0.5 < hi
+def test_seed_share_on_known_cases():
+    from agents.aggregate import seed_share
+
+    strata = [0, 0, 1, 1]
+    const = np.array([10.0, 12.0, 20.0, 22.0])
+    bound = const + 4.0
+    # Every seed half way on every episode: exactly 0.5 whatever is resampled.
+    assert seed_share([const + 2.0, const + 2.0], const, bound, strata) == (0.5, 0.5, 0.5)
+    # Seeds at shares 0, 0.5 and 1 (the mean over seeds is 0.5); the bootstrap spreads over seeds.
+    learned = [const, const + 2.0, const + 4.0]
+    point, lo, hi = seed_share(learned, const, bound, strata, statistic=np.mean, reps=4000)
+    assert point == 0.5 and 0.0 <= lo < 0.5 < hi <= 1.0
+    # Pairing: episodes that differ a lot between media, but a learner a fixed 2 above the constant on
+    # each, give an interval of width 0 (an unpaired bootstrap would mix the media's levels).
+    assert seed_share([const + 2.0], const, bound, strata, reps=500)[1:] == (0.5, 0.5)
+    assert all(np.isnan(x) for x in seed_share([const], const, const, strata))
+    with pytest.raises(ValueError, match="seeds x episodes"):
+        seed_share(const, const, bound, strata)
 
 
 def test_stratified_mean_ci_resamples_within_media():

@@ -61,26 +61,32 @@ class JamDragEnv(gym.Env):
     The Kahng-Albert-Schiffer-Barabasi model (Phys. Rev. E 64, 051303, 2001): a
     vertical cylinder of width ``d`` inserted to depth ``H`` is pushed by
     ``d x H`` grain springs (stiffness ``k0*j``, ambient force ``f0*j``,
-    random thresholds in ``[g0*j, g1*j]``), and held by an external spring
-    ``K`` to a stop while the medium moves at velocity ``v``.  Springs
-    load, fail and shed their load onto the others (eqs. 1-3); the drag force
-    ``F(t)`` is a sawtooth of slow linear rises and system-spanning avalanches.
-    The agent sets the stop stiffness ``K``, the pulling velocity ``v``, or both,
-    once per decision of ``decision_time`` time units (default 2: a sawtooth
-    cycle spans about 200 decisions at ``K = 1``, 20 at the neutral ``K = 10``
-    and 2 at ``K = 100``).  The physics is exact (event-driven engine, see
-    ``jam_env.engine.fast``); each decision is resolved into sub-steps with
-    compression ``dU <= max_compression_per_step``.
+    random thresholds in ``[g0*j, g1*j]``), and held by an external spring of
+    stiffness ``K`` while the medium moves at velocity ``v``.  Springs load, fail
+    and shed their load onto the others (eqs. 1-3); the drag force ``F(t)`` is a
+    sawtooth of slow linear rises and system-spanning avalanches.  The agent sets
+    ``K``, ``v`` or both once per decision of ``decision_time`` time units.  The
+    physics is exact (event-driven engine, ``jam_env.engine.fast``); each decision
+    is resolved into sub-steps with compression ``dU <= max_compression_per_step``.
 
-    A change of ``K`` or ``v`` applies from the next sub-step and keeps the
-    current force (the model's state is the grain springs; docs/model.md).  The
-    cylinder therefore stays where it is and the stop, at ``x_s = x_c - F/K``,
-    moves by ``F*(1/K_old - 1/K_new)``; ``F`` includes the ambient force ``F0``
-    (2525 in the default scene, five sawtooth heights), so a change of ``K`` by a
-    factor 2 near ``K = 10`` moves the stop by about 140 cells.  The stop may move
-    at most ``stop_stroke`` cells from where it stood after the reset: a requested
-    ``K`` that would move it further is clipped to the nearest ``K`` that does not
-    (``stop_stroke=None`` lets it travel without limit, as in v0).
+    A change of ``K`` or ``v`` applies from the next sub-step and keeps the current
+    force (the model's state is the grain springs; docs/model.md), so the cylinder
+    stays where it is and the spring's anchor, at ``x_s = x_c - F/K``, moves by
+    ``F*(1/K_old - 1/K_new)``.  What bounds that is the task's choice:
+
+    * ``gym.make("JamDrag-v0")``: the holder is impedance-controlled, its anchor is
+      virtual (``stop_stroke=None``): every ``K`` of ``K_range=(100, 1e4)`` is reachable
+      at once.  The cylinder itself must stay within ``workspace=12`` cells of home
+      (the episode terminates otherwise, as CartPole's cart at its track's end).
+      Every episode draws the grains' stiffness ``k0`` log-uniformly from
+      ``medium_prior={"k0": (0.1, 10)}``, hidden from the agent: the best constant ``K``
+      differs by more than 10x across it, and a soft holder hardly feels the medium
+      (the force rises at about ``K*v`` for ``K << k_t``), so the agent must probe
+      with a stiff one and read the force (docs/agents.md).
+    * ``JamDragStroke-v0`` (and ``JamDragEnv``'s own defaults): the paper's medium; the
+      stop may move at most ``stop_stroke=50`` cells from home, a requested ``K`` that
+      would take it further is clipped (``info["K"]`` is the one applied).
+    * ``JamDragFreeStop-v0``: a free stop (``stop_stroke=None``, no workspace).
 
     ## Action Space
 
@@ -91,104 +97,108 @@ class JamDragEnv(gym.Env):
     * ``control="velocity"``: ``v = v_min + (v_max-v_min)*(a+1)/2`` (linear), ``K`` fixed.
     * ``control="both"``: ``a[0]`` sets ``K`` and ``a[1]`` sets ``v`` as above.
 
-    Defaults: ``K_range=(1, 100)``, ``v_range=(0, 2)``; the fixed values are the scene's.
-    ``info["K"]`` is the ``K`` applied after the stroke limit.
-
     ## Observation Space
 
-    ``Box(float32)`` of shape ``(history_length + 4,)``:
+    ``Box(float32)`` of shape ``(4*history_length + 2,)``, from the feature table of
+    ``jam_env.engine.observation`` (``feature_slices`` gives every feature's slice):
 
-    * ``[0:L]``: the normalised drag force ``(F - F0)/F_scale`` at the end of each
-      of the last ``L = history_length`` decisions, oldest first, with
-      ``F0 = f0*d*H(H+1)/2`` and ``F_scale = 0.5*k_t*(g1-f0)/k0``: a sawtooth of
-      the default scene spans roughly [0, 1]; bounds ``[0, k_t*(g1-f0)/(k0*F_scale)]``;
-    * ``[L]``: the time-averaged normalised force over the last decision;
-    * ``[L+1]``: ``K`` on the action's log scale, in [-1, 1];
-    * ``[L+2]``: ``v`` on the action's linear scale, in [-1, 1];
-    * ``[L+3]``: the stop's position over ``stop_stroke``, in [-1, 1] (0 for an unlimited stroke).
+    * four history channels, the last ``L = history_length`` decisions each, oldest first:
+      ``force``, the normalised drag force ``(F - F0)/F_unit`` at the end of the decision
+      as the force sensor reads it (``sensor_noise``: Gaussian, in units of ``F_unit``;
+      0.01 in ``JamDrag-v0``, 0 otherwise); ``mean_force``, its time average over the
+      decision (also with noise); ``K`` and ``v`` applied, on the action's scales in [-1, 1].
+      ``F0 = f0*d*H(H+1)/2``, ``F_unit = 0.5*(g1-f0)*d*H(H+1)/2``: a sawtooth spans about
+      [0, 1], the bounds are ``[0, 2]``; neither depends on ``k0``;
+    * ``stop``: the stop's position over ``stop_stroke``, ``cylinder``: the cylinder's over
+      ``workspace`` (each in [-1, 1], 0 when unbounded).
 
     ## Rewards
 
-    A weighted sum of named terms (``reward_weights``; each term, unweighted, is in
-    ``info["reward_<term>"]``, and ``jam_env.reward_terms(info)`` gathers them into a dict).
-    Lengths are counted in units of ``ell = v_scene*decision_time``, the medium's advance
-    per decision at the scene's velocity, and "relative advance" is the medium's advance
-    relative to the cylinder, the loading compression plus the slips (what compresses the
-    grains):
+    A weighted sum of named terms (``reward_weights``, the table of
+    ``jam_env.engine.reward``; each term, unweighted, is ``info["reward_<term>"]``, and
+    ``jam_env.reward_terms(info)`` gathers them).  Lengths are in units of ``ell =
+    v_scene*decision_time``; "relative advance" is the medium's advance relative to the
+    cylinder, the loading compression plus the slips:
 
-    * ``work`` (weight 1): minus the excess drag work of the decision,
-      ``integral (F - F0) dx / (F_scale*ell)`` over the relative advance ``x``;
-    * ``slip`` (weight 25): minus ``sum (K_scene*D/F_scale)**2`` over the decision's
-      avalanches, ``D`` the slip of the cylinder: large avalanches cost by the
-      slip they cause (a spanning avalanche at ``K = 1`` costs about 0.6);
+    * ``work`` (weight 1): minus the excess drag work ``integral (F - F0) dx/(F_unit*ell)``
+      over the relative advance ``x``;
+    * ``slip`` (weight 25; 1e4 in ``JamDrag-v0``): minus ``sum (K_scene*D/F_unit)**2`` over
+      the decision's avalanches, ``D`` the slip of the cylinder: large avalanches cost by
+      the slip they cause, and a stiffer holder makes the slips shorter;
     * ``progress`` (weight 1): the relative advance over ``ell`` (``progress="relative"``),
-      or the medium's own advance ``v/v_scene`` (``progress="medium"``, v0);
-    * ``force`` (weight 0; 1 in v0): minus the time-averaged normalised force;
-    * ``size`` (weight 0): minus ``sum (s/N)**2``, the avalanche sizes.
+      or the medium's own advance ``v/v_scene`` (``progress="medium"``);
+    * ``force`` (weight 0; 1 in ``JamDragFreeStop-v0``): minus the time-averaged normalised force;
+    * ``size`` (weight 0): minus ``sum (s/N)**2``.
 
-    Every default term is a sum over the relative advance, so slowing the loading
-    at low force (time reparametrisation) or letting the cylinder ride along with
-    the medium earns nothing.  What ``K`` changes per unit of relative advance is
-    the granularity of the slips: about ``K/dF`` spanning avalanches per cell, each
-    slipping ``D = dF/K``; the drag work per distance is the same for every policy
-    measured (docs/agents.md).
+    Every default term is a sum over the relative advance, so slowing the loading at
+    low force (time reparametrisation) or letting the cylinder ride along earns nothing,
+    and in ``JamDrag-v0`` pulling the cylinder through the medium earns at most the
+    workspace's 6 points (docs/model.md).
 
-    ``info`` is flat (plain numbers, no nested dict; ``jam_env.task.common.INFO_KEYS``): the
-    terms ``reward_<term>``, the raw drag force ``force`` and its time
-    average ``mean_force`` (force units), ``K``, ``v``, ``substeps``,
-    ``relative_advance`` (cells), ``work`` (``integral F dx``, force x cells),
-    ``stop_displacement`` (the stop's move caused by this decision's ``K``, cells),
-    ``stop_position`` (from home, cells), and the decision's engine statistics
-    ``avalanche_<stat>`` (counts, sizes, slips; see
-    ``jam_env.engine.kernels_common.STAT_NAMES``), and the episode's medium ``medium_<field>``.
+    ``info`` is flat (plain numbers; ``jam_env.task.common.INFO_KEYS``): ``force`` and
+    ``mean_force`` (force units), ``K``, ``v``, ``substeps``, ``relative_advance``
+    (cells), ``work`` (``integral F dx``), ``stop_displacement``, ``stop_position``,
+    ``cylinder_displacement`` and ``cylinder_position`` (cells from home), the
+    decision's engine statistics ``avalanche_<stat>``, the terms ``reward_<term>``, and
+    the episode's medium ``medium_k0`` and ``medium_k_t`` (for analysis: nothing in the
+    observation reports it).
 
     ## Starting State
 
     All springs relaxed with fresh thresholds, then a burn-in that loads them by
-    ``burn_in + u`` threshold widths (``u ~ U[0, 1)``, a random sawtooth phase)
-    at the neutral action, then ``history_length`` neutral decisions to fill the
-    history.  The stop's home is its position after the burn-in, at the neutral ``K``.
-    The engine's counter-based thresholds are seeded from ``np_random``.
+    ``burn_in + u`` threshold widths (``u ~ U[0, 1)``, a random sawtooth phase) at the
+    start action (``start_action``: the neutral 0 by default, the softest ``K`` in
+    ``JamDrag-v0``), then ``history_length`` decisions at it to fill the history.  Home,
+    for the stop and the cylinder, is where they stand then.  With a ``medium_prior``
+    the medium is drawn after the seed key and the phase (``reset(options={"medium":
+    {"k0": x}})`` fixes it instead, and the episode is then the fixed-scene env's).
 
     ## Episode End
 
-    Truncation only by the ``TimeLimit`` of the registration
-    (``max_episode_steps=1000`` decisions, 2000 time units: about 5 sawtooth cycles at
-    ``K = 1``, 50 at ``K = 10``).  The limit is not part of the env itself: ``gym.make``
-    wraps it in ``TimeLimit`` (``env.unwrapped`` never truncates), and ``gym.make_vec`` gives
-    it to each ``SyncVectorEnv`` sub-env's ``TimeLimit`` or, for the native vector env, as
-    ``max_episode_steps``; both take ``max_episode_steps=N`` to change it.
-    Termination only with ``terminate_on_spanning=True``: the episode ends at
-    the first system-spanning avalanche.
+    Truncation by the registration's time limit (``max_episode_steps=1000`` decisions,
+    2000 time units).  The limit is not part of the env itself: ``gym.make`` wraps it in
+    ``TimeLimit`` (``env.unwrapped`` never truncates), and ``gym.make_vec`` gives it to each
+    ``SyncVectorEnv`` sub-env's ``TimeLimit`` or, for the native vector env, as
+    ``max_episode_steps``; both take ``max_episode_steps=N`` to change it.  Termination when
+    the cylinder leaves the ``workspace`` (``JamDrag-v0``), or with
+    ``terminate_on_spanning=True`` at the first system-spanning avalanche.
 
     ## Arguments
 
-    ``gym.make("JamDrag-v0", control="stiffness", scene="default", params=None,
-    decision_time=2.0, history_length=16, K_range=(1, 100), v_range=(0, 2),
-    max_compression_per_step=None, reward_weights=None, burn_in=3.0,
-    terminate_on_spanning=False, stop_stroke=50.0, progress="relative", render_mode=None,
-    info_keys=None)``
+    ``JamDragEnv(control="stiffness", scene="default", params=None, decision_time=2.0,
+    history_length=16, K_range=(1, 100), v_range=(0, 2), max_compression_per_step=None,
+    reward_weights=None, burn_in=3.0, terminate_on_spanning=False, stop_stroke=50.0,
+    progress="relative", workspace=None, medium_prior=None, sensor_noise=0.0,
+    start_action=0.0, render_mode=None, info_keys=None)``; the registered ids set their own
+    (``jam_env.TASK_IDS``), and ``gym.make`` keywords override them.
 
     * ``scene``: ``"default"`` (``d=1, H=100``, the paper's other parameters) or
       ``"paper_fig2a"``, ``"paper_fig2b"``, ``"paper_fig2c"``, ``"paper_fig3b_soft"``;
     * ``params``: a ``DragParams``, or a dict of overrides of the scene's;
-    * ``max_compression_per_step``: default ``(g1-g0)/(4000*k0)``;
-    * ``reward_weights``: a dict with keys from ``force, slip, size, progress, work``;
+    * ``max_compression_per_step``: default ``(g1-g0)/(4000*k0)`` of each medium;
+    * ``reward_weights``: a dict with keys from ``jam_env.REWARD_TERMS``;
     * ``stop_stroke``: the stop's half-stroke in cells (``None``: unlimited);
     * ``progress``: ``"relative"`` or ``"medium"``;
+    * ``workspace``: the cylinder's half-range in cells (``None``: unlimited); at least
+      ``k_t*(g1-f0)/(k0*K_min)``, the stick-slip of a constant holder at ``K_min``;
+    * ``medium_prior``: ``{"k0": (low, high)}``, log-uniform per episode (``None``: the scene's);
+    * ``sensor_noise``: standard deviation of the force readings, in ``F_unit``;
+    * ``start_action``: the action of the burn-in and the history fill (a number, or one per axis);
+    * ``render_mode``: ``None`` or one of ``RENDER_MODES`` (``metadata["render_modes"]`` lists
+      those this install serves: ``human`` needs the ``render`` extra);
     * ``info_keys``: the info keys to report (``None``: all of ``INFO_KEYS``; ``[]``: none).
-
-    ``gym.make("JamDragFreeStop-v0")`` is the v0 task: ``stop_stroke=None``,
-    ``progress="medium"``, ``reward_weights={"force": 1, "work": 0}``.
 
     ## Version History
 
-    * v0, second release: the stop has a stroke (default 50 cells); progress and drag are
-      counted per relative advance (``work`` replaces the time-averaged ``force`` term);
-      the observation gains the stop's position; info gains ``relative_advance``,
-      ``work``, ``stop_displacement``, ``stop_position``.  The first release's task is
-      ``JamDragFreeStop-v0``: there a controller lowered the time-averaged force by
-      letting the cylinder ride along with the medium (docs/agents.md).
+    * v0, third release: ``JamDrag-v0`` draws a hidden medium per episode, holds the
+      cylinder in a workspace with a virtual anchor, weights the slips 1e4 and adds sensor
+      noise; the observation keeps the last decisions' force, mean force, ``K`` and ``v``,
+      then the stop and the cylinder; infos are flat (``reward_<term>``, ``medium_<field>``).
+      The second release's task is ``JamDragStroke-v0``, whose only changes are these
+      observation and info layouts and the stop clamped to its stroke.
+    * v0, second release: the stop has a stroke (50 cells); progress and drag counted
+      per relative advance.  The first release's task is ``JamDragFreeStop-v0``: there a
+      controller lowered the time-averaged force by letting the cylinder ride along.
     * v0: initial version.
     """
 

@@ -68,7 +68,11 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
     Each sub-environment has its own ``np_random``; ``reset(seed=s)``
     seeds sub-environment ``i`` with ``s + i``, as ``SyncVectorEnv`` does, so
-    ``make_vec(num_envs=1)`` and ``make`` give identical trajectories.
+    ``make_vec(num_envs=1)`` and ``make`` give identical trajectories.  With a
+    ``medium_prior`` each sub-environment draws its own medium at each of its resets;
+    ``reset(options={"medium": {"k0": x}})`` fixes it for every sub-environment, and
+    ``{"k0": array}`` (one value per sub-environment) for each, within the prior.
+    ``reset(options={"reset_mask": mask})`` resets only the masked sub-environments.
 
     Args:
         num_envs: number of sub-environments.
@@ -88,8 +92,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             for one) saves the per-env copies that RLlib and TorchRL make of every key.
         **kwargs: task arguments of ``JamDragEnv``.
 
-    ``infos`` holds per-env arrays: ``force``, ``mean_force``, ``K``, ``v``,
-    ``substeps``, ``reward_<term>`` and ``avalanche_<stat>``, each with its mask
+    ``infos`` holds per-env arrays of the keys ``JamDragEnv`` reports (``force``,
+    ``mean_force``, ``K``, ``v``, ``substeps``, ``reward_<term>``, ``avalanche_<stat>``,
+    ``medium_<field>``, ...), each with its mask
     ``_<key>`` (a masked-out entry is 0); every key is present at every call, where
     ``SyncVectorEnv`` leaves out a key no sub-environment reports, and the reward terms
     are flat ``reward_<term>`` keys rather than a nested ``reward_terms`` dict.
