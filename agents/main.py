@@ -181,7 +181,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         title += ("A smoke run (`--smoke`): every part of the job on a budget of seconds. Its numbers mean "
                   "nothing.\n\n")
     (out / "results.md").write_text(title + "\n".join(tables))
-    print("\n".join(tables))
+    if len(tables) > 1:  # each was printed as its control finished; together again for a long run
+        print("\n".join(tables))
     figures = "settled_K.png, first_decisions.png, constant_returns.png, " if has_prior(env_kwargs) else ""
     print(f"total {report['wall_seconds'] / 60:.1f} min; results in {out}/results.md, results.json, {figures}"
           f"forces_*.png, ppo_*/learning_curve.png")

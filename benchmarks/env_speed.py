@@ -14,9 +14,10 @@
    back to back with nothing in between.  The rest does not shrink with threads,
    so it bounds what the parallel kernel can gain on the whole step.
 
-Each is measured with the neutral action (a = 0, K = 10) and with uniformly
-random actions (what exploration does; high K means many sawtooth cycles per
-decision, so more physics per step).  Vector rates are the median of
+Each is measured with the neutral action (a = 0: the middle of ``K_range`` on its log
+scale, ``K = 1000`` in ``JamDrag-v0``, 10 in ``JamDragStroke-v0``) and with uniformly
+random actions (what exploration does; high K means many avalanches per decision, so
+more physics per step).  Vector rates are the median of
 ``--repeats`` interleaved runs (``--contention``: each ``--seconds`` long), each on
 a fresh env whose first steps (and the default's first kernel trial) are not
 timed; the default's later re-checks are.
@@ -91,13 +92,14 @@ def random_actions(env, n):
 POLICIES = (("neutral action", neutral), ("random actions", random_actions))
 
 
-def kernel_rates(n, seconds, repeats):
+def kernel_rates(n, seconds, repeats, kwargs):
     """``{(policy, kernel label): median env steps/s}``, the kernels interleaved within each repeat."""
     rates = {}
     for name, policy in POLICIES:
         for _ in range(repeats):
             for label, parallel in KERNELS:
-                venv = jam_env.JamDragVectorEnv(n, max_episode_steps=jam_env.MAX_EPISODE_STEPS, parallel=parallel)
+                venv = jam_env.JamDragVectorEnv(n, max_episode_steps=jam_env.MAX_EPISODE_STEPS, parallel=parallel,
+                                                **kwargs)
                 rates.setdefault((name, label), []).append(timed_vector_rate(venv, seconds, policy))
     return {key: statistics.median(v) for key, v in rates.items()}
 
@@ -111,14 +113,14 @@ def print_kernel_table(title, rates):
         print(f"| {name} | {auto:.3g} | {ser:.3g} | {par:.3g} | {auto / ser:.2f}x |")
 
 
-def step_anatomy(n, steps=2000):
+def step_anatomy(n, kwargs, steps=2000):
     """``{kernel label: (whole step, kernel within the loop, kernel back to back)}`` in seconds per step.
 
     Uses the vector env's internals (its ``_kernel`` and ``_run``) to time the batch kernel alone.
     """
     times = {}
     for label, parallel in (("serial", False), ("parallel=True", True)):
-        venv = jam_env.JamDragVectorEnv(n, max_episode_steps=jam_env.MAX_EPISODE_STEPS, parallel=parallel)
+        venv = jam_env.JamDragVectorEnv(n, max_episode_steps=jam_env.MAX_EPISODE_STEPS, parallel=parallel, **kwargs)
         venv.reset(seed=0)
         actions = np.zeros((n, 1))
         for _ in range(50):
@@ -155,15 +157,15 @@ def print_anatomy(times):
           f"loop {ser_k / par_k:.2f}x, whole step {ser / par:.2f}x")
 
 
-def contention(n, seconds, repeats, busy_seconds):
+def contention(n, seconds, repeats, busy_seconds, kwargs):
     print(f"\n## Vector env, {n} sub-envs, env steps/s (median of {repeats} runs of {seconds:g} s, interleaved)")
     print(f"\nbefore: {load()}")
-    idle = kernel_rates(n, seconds, repeats)
+    idle = kernel_rates(n, seconds, repeats, kwargs)
     print_kernel_table("As the machine is (no busy process started):", idle)
-    print_anatomy(step_anatomy(n))
+    print_anatomy(step_anatomy(n, kwargs, steps=2000 if kwargs.get("medium_prior") is None else 200))
     with busy_process(busy_seconds) as spinning:
         start = time.perf_counter()
-        contended = kernel_rates(n, seconds, repeats)
+        contended = kernel_rates(n, seconds, repeats, kwargs)
         spent = time.perf_counter() - start
         still_busy = spinning()
         at_end = load()
@@ -216,7 +218,7 @@ def main(argv=None):
         sync = vector_rate(sync_env, max(args.vector_steps // 10, 10), policy)
         print(f"  {name:<15} native {native:>12,.0f}   SyncVectorEnv {sync:>10,.0f}   ratio {native / sync:6.1f}")
     if args.contention:
-        contention(n, args.seconds, args.repeats, args.busy_seconds)
+        contention(n, args.seconds, args.repeats, args.busy_seconds, kwargs)
 
 
 def threading_layer() -> str:

@@ -73,6 +73,8 @@ class DragBatch:
         self.obs = np.zeros((num_envs, config.obs_dim), dtype=np.float32)
         self.terms = np.zeros((num_envs, N_TERMS))
         self.out = np.zeros(num_envs, dtype=OUT_DTYPE)
+        # One float64 view of ``out`` for the infos (``out`` is only ever written in place).
+        self._out_rows = self.out.view(np.float64).reshape(num_envs, OUT_LEN)
         self.rewards = np.zeros(num_envs)
         self.terminated = np.zeros(num_envs, dtype=np.bool_)
         #: What the last kernel call left of each sub-environment's step or reset (``decision.STAGE_*``;
@@ -168,7 +170,7 @@ class DragBatch:
     # ------------------------------------------------------------ readers
     def out_rows(self) -> np.ndarray:
         """``out`` as a ``(num_envs, OUT_LEN)`` float64 view: the ``OUT_FIELDS`` in order, then the statistics."""
-        return self.out.view(np.float64).reshape(self.num_envs, OUT_LEN)
+        return self._out_rows
 
     def engine_state(self, e: int) -> dict[str, np.ndarray]:
         """Views of env ``e``'s saved engine parts ``fstate, R, theta, P, istate, rcount``

@@ -27,7 +27,7 @@ from .config import MEDIUM_FIELDS, TaskConfig
 
 #: The medium's info keys (``medium_<field>``, then the collective stiffness ``medium_k_t``).
 MEDIUM_INFO = (*(f"medium_{name}" for name in MEDIUM_FIELDS), "medium_k_t")
-#: Every info key of a decision, in the order of the batch's info table (``info_rows``).
+#: Every info key of a decision, in the order of the batch's info table (``info_columns``).
 INFO_KEYS: tuple[str, ...] = (*(name for name, _ in OUT_FIELDS), *(f"avalanche_{s}" for s in STAT_NAMES),
                               *(f"reward_{t}" for t in TERM_NAMES), *MEDIUM_INFO)
 #: Keys of the info dict returned by ``reset`` (a ``step`` info holds these and more).
@@ -57,9 +57,15 @@ def reward_terms(info: dict[str, Any]) -> dict[str, Any]:
     return {term: info[f"reward_{term}"] for term in TERM_NAMES}
 
 
-def info_rows(b) -> np.ndarray:
-    """The info table of a batch: ``(num_envs, len(INFO_KEYS))`` float64, one fresh array."""
-    return np.concatenate([b.out_rows(), b.terms, b.medium_info], axis=1)
+def info_columns(b) -> np.ndarray:
+    """The info table of a batch, one row per info key: ``(len(INFO_KEYS), num_envs)`` float64, one fresh
+    array (its rows become the vector env's info values, so no key shares memory with the batch)."""
+    table = np.empty((len(INFO_KEYS), b.num_envs))
+    n_out, n_terms = b.out_rows().shape[1], b.terms.shape[1]
+    table[:n_out] = b.out_rows().T
+    table[n_out:n_out + n_terms] = b.terms.T
+    table[n_out + n_terms:] = b.medium_info.T
+    return table
 
 
 def step_info(b, e: int) -> dict[str, Any]:

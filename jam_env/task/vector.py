@@ -25,7 +25,7 @@ from .common import (
     check_info_keys,
     check_options,
     check_seed,
-    info_rows,
+    info_columns,
     make_spaces,
     medium_option,
     restore_generator,
@@ -426,8 +426,8 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         # bounds what the parallel kernel can gain).
         if not self._info_keys:
             return {}
-        table = info_rows(self._batch)
-        values = list((table if self.info_keys is None else table[:, self._info_columns]).T.copy())
+        table = info_columns(self._batch)
+        values = list(table if self.info_keys is None else table[self._info_columns])
         if self._substeps_at is not None:
             values[self._substeps_at] = values[self._substeps_at].astype(np.int64)
         infos = dict(zip(self._info_keys, values))
