@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 .PHONY: install run test check-dist lint bench reproduce clean clean-cache
 
 # Extra arguments of the main job, e.g. `make run RUN_ARGS=--smoke` (every part of the job on a budget of
-# seconds, as CI runs it) or `make run RUN_ARGS="--control velocity --timesteps 50000"`.
+# seconds, as CI runs it) or `make run RUN_ARGS="--task JamDragStroke-v0 --control velocity --timesteps 50000"`.
 RUN_ARGS ?=
 
 # One line per phase: pip itself stays quiet, and the whole install downloads about 2.2 GB.

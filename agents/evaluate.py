@@ -1,18 +1,21 @@
-"""Evaluate a trained PPO model against the baselines and the oracle on held-out seeds.
+"""Evaluate a trained PPO model against the baselines and the oracle on held-out episodes.
 
-Controllers: the PPO model (deterministic actions), the best constant setting and
-the tuned threshold rule (both found on training seeds, see ``agents.baselines``),
-a uniform random policy, and the receding-horizon planner that sees the simulator
-(``agents.oracle``).  Every controller plays the same held-out episodes (seeds
-``EVAL_SEED + i``, never used for training or tuning).
+Controllers: the PPO model (deterministic actions); on a task with a hidden medium
+(``JamDrag-v0``) the best single constant ``K`` and the clairvoyant constant that is told
+the medium and holds ``K*(k_t)`` (both from the constant table, ``agents.media``), and the
+probe-then-commit rule; on the fixed scene (``JamDragStroke-v0``) the grid-swept best
+constant; on every task the tuned threshold rule, a uniform random policy and the
+receding-horizon planner that sees the simulator (``agents.oracle``).  Baselines are tuned
+on training seeds; every controller plays the same held-out episodes (seeds
+``EVAL_SEED + i``, each in one of the held-out media log-spaced over the prior).
 
-Reported per controller (mean over episodes with a 95% t interval where it matters):
-the return; the medium's advance relative to the cylinder (loading plus slips);
-the excess drag work per unit of that advance, ``integral (F-F0) dx / (F_scale x)``;
-spanning (``s = N``) and large (``s >= N/10``) avalanches per 1000 cells of relative
-advance; the mean slip of a spanning avalanche; the stop's total travel; and the
-time-averaged excess force.  PPO's share of the oracle's gain over the best constant
-is reported with a bootstrap interval.
+Reported per controller (95% intervals from a bootstrap within each medium): the return;
+the settled ``K`` off ``K*`` (decades); the excess drag work per unit of the medium's
+advance relative to the cylinder, ``integral (F-F0) dx / (F_unit x)``; spanning
+(``s = N``) and large (``s >= N/10``) avalanches per 1000 cells of relative advance; the
+mean slip of a spanning avalanche; the cylinder's range; the episodes that terminated.
+Each controller's share of the gap between the best constant and the clairvoyant
+constant is paired by episode, with a bootstrap interval.
 
     python -m agents.evaluate --model runs/main/ppo_stiffness --json eval.json --png traces.png
 """
