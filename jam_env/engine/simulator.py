@@ -77,16 +77,29 @@ class RunResult:
         return first + self.force_every * np.arange(self.force.shape[0], dtype=np.int64)
 
 
-class _ReferenceEngine:
+class _EngineState:
+    """What both engines' states hold: the scene, its seed key, the spring depths ``j`` and the medium
+    record; ``_allocate(n)`` makes the engine's own arrays for ``n`` springs and initialises them."""
+
+    name: str
+    array_specs: dict[str, type]
+
+    def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
+        self.params, self.key, self.jdepth = params, key, jdepth
+        self.medium = medium_record(params)
+        self._allocate(params.n_springs)
+
+    def _allocate(self, n: int) -> None:
+        raise NotImplementedError
+
+
+class _ReferenceEngine(_EngineState):
     """State of the paper transcription: forces ``f``, thresholds ``g``, reset counts."""
 
     name = "reference"
     array_specs = {"f": np.float64, "g": np.float64, "rcount": np.int64, "istate": np.int64}
 
-    def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
-        n = params.n_springs
-        self.params, self.key, self.jdepth = params, key, jdepth
-        self.medium = medium_record(params)
+    def _allocate(self, n: int) -> None:
         self.f = np.empty(n)
         self.g = np.empty(n)
         self.rcount = np.empty(n, dtype=np.int64)
@@ -131,7 +144,7 @@ class _ReferenceEngine:
                              "counts rcount (corrupt, or saved under another seed)")
 
 
-class _FastEngine:
+class _FastEngine(_EngineState):
     """State of the event-driven engine (see ``fast.py``).
 
     The saved state is ``R, theta, P, rcount, fstate, istate``; the failure
@@ -142,10 +155,7 @@ class _FastEngine:
     array_specs = {"R": np.float64, "theta": np.float64, "P": np.float64, "rcount": np.int64,
                    "fstate": np.float64, "istate": np.int64}
 
-    def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
-        n = params.n_springs
-        self.params, self.key, self.jdepth = params, key, jdepth
-        self.medium = medium_record(params)
+    def _allocate(self, n: int) -> None:
         self.R = np.empty(n)
         self.theta = np.empty(n)
         self.P = np.empty(n)
