@@ -1,8 +1,8 @@
 """Training throughput of PPO and SAC on the native vector env: steps/s, env and learner shares.
 
-For each algorithm and torch thread count (``--threads``, default 1 and 2), a
-short run (``--ppo-steps``, ``--sac-steps``) on ``JamDragSB3VecEnv`` (the SB3
-adapter, default ``parallel="auto"``), first as the machine is and then with
+On the registered task ``--task`` (default ``JamDrag-v0``), for each algorithm and torch
+thread count (``--threads``, default 1 and 2), a short run (``--ppo-steps``, ``--sac-steps``)
+on ``JamDragSB3VecEnv`` (the SB3 adapter, default ``parallel="auto"``), first as the machine is and then with
 ``--contention`` beside a busy process (one core spinning; it ends by itself).
 The env time is measured around the adapter's ``reset``/``step_wait``
 (everything the native vector env does); the learner's share is the rest
@@ -10,11 +10,13 @@ The env time is measured around the adapter's ``reset``/``step_wait``
 same number of sub-envs, no learner) is measured in the same state, so the
 last column says how much of the env's speed training keeps.
 
-PPO is set up as ``agents.train_ppo`` trains it: ``jam_env/hyperparams/ppo.yml`` (16 envs, ``VecNormalize``);
+PPO is set up as ``agents.train_ppo`` trains it: the task's block of ``jam_env/hyperparams/ppo.yml`` (16 envs,
+``VecNormalize``);
 SAC uses SB3's defaults with 4 envs (one gradient step per env step, so it is
 much slower per step).  A short warm-up run compiles the kernels first.
 
-    python benchmarks/ppo_profile.py [--ppo-steps 20480] [--sac-steps 3000] [--threads 1 2] [--contention]
+    python benchmarks/ppo_profile.py [--task JamDrag-v0] [--ppo-steps 20480] [--sac-steps 3000] [--threads 1 2]
+                                     [--contention]
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+import jam_env
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -37,26 +41,33 @@ from agents.zoo import Recipe  # noqa: E402
 SAC_ENVS = 4
 
 
-def make(algo: str, threads: int, seed: int = 0):
+def task_setup(task: str) -> tuple[Recipe, dict]:
+    """``ppo.yml``'s recipe for ``task`` and the env keyword arguments ``agents.train_ppo`` gives it
+    (the registered task's, then the recipe's)."""
+    recipe = Recipe.load(env_id=task)
+    return recipe, {**jam_env.TASK_IDS[task], **recipe.env_kwargs}
+
+
+def make(algo: str, threads: int, task: str, seed: int = 0):
     """The model, its env timer and the adapter: PPO exactly as ``agents.train_ppo`` sets it up
-    (``ppo.yml``, ``VecNormalize``), SAC with SB3's defaults."""
+    (``ppo.yml``, ``VecNormalize``), SAC with SB3's defaults, both on ``task``."""
     import torch
     from stable_baselines3 import PPO, SAC
 
     torch.set_num_threads(threads)
     if algo == "PPO":
-        recipe = Recipe.load()
-        venv, timed = make_vec_env(recipe.n_envs, seed, recipe.env_kwargs, recipe.normalize, recipe.gamma)
+        recipe, env_kwargs = task_setup(task)
+        venv, timed = make_vec_env(recipe.n_envs, seed, env_kwargs, recipe.normalize, recipe.gamma)
         model = PPO(recipe.policy, venv, seed=seed, device="cpu", verbose=0, **recipe.ppo)
     else:
-        venv, timed = make_vec_env(SAC_ENVS, seed, {}, None, 0.99)
+        venv, timed = make_vec_env(SAC_ENVS, seed, dict(jam_env.TASK_IDS[task]), None, 0.99)
         model = SAC("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, learning_starts=200)
     quiet_logger(model)
     return model, timed, timed.venv
 
 
-def train_rate(algo: str, threads: int, steps: int) -> dict[str, float]:
-    model, timed, venv = make(algo, threads)
+def train_rate(algo: str, threads: int, steps: int, task: str) -> dict[str, float]:
+    model, timed, venv = make(algo, threads, task)
     model.learn(total_timesteps=min(steps, 256))  # warm-up: kernels, torch, the kernel trial
     type(timed).env_seconds = 0.0
     start_steps = model.num_timesteps
@@ -69,10 +80,10 @@ def train_rate(algo: str, threads: int, steps: int) -> dict[str, float]:
             "num_envs": venv.num_envs}
 
 
-def raw_env_rate(num_envs: int, steps: int = 2000) -> float:
+def raw_env_rate(num_envs: int, task: str, steps: int = 2000) -> float:
     from jam_env.task.sb3 import JamDragSB3VecEnv
 
-    venv = JamDragSB3VecEnv(num_envs, seed=0)
+    venv = JamDragSB3VecEnv(num_envs, seed=0, **jam_env.TASK_IDS[task])
     venv.reset()
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (steps + 30, num_envs, venv.action_space.shape[0])).astype(np.float32)
@@ -86,10 +97,10 @@ def raw_env_rate(num_envs: int, steps: int = 2000) -> float:
 
 def measure(args, label: str) -> list[tuple]:
     rows = []
-    raw = {n: raw_env_rate(n) for n in (Recipe.load().n_envs, SAC_ENVS)}
+    raw = {n: raw_env_rate(n, args.task) for n in (task_setup(args.task)[0].n_envs, SAC_ENVS)}
     for algo, steps in (("PPO", args.ppo_steps), ("SAC", args.sac_steps)):
         for threads in args.threads:
-            r = train_rate(algo, threads, steps)
+            r = train_rate(algo, threads, steps, args.task)
             rows.append((label, algo, threads, r, raw[r["num_envs"]]))
             print(f"  {label}: {algo} torch threads {threads}: {r['steps/s']:.0f} steps/s", flush=True)
     return rows
@@ -97,14 +108,15 @@ def measure(args, label: str) -> list[tuple]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", default="JamDrag-v0", choices=sorted(jam_env.TASK_IDS), help="registered task id")
     parser.add_argument("--ppo-steps", type=int, default=20_480)
     parser.add_argument("--sac-steps", type=int, default=3_000)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch thread counts to compare")
     parser.add_argument("--contention", action="store_true", help="repeat beside a busy process")
     parser.add_argument("--busy-seconds", type=float, default=400.0)
     args = parser.parse_args(argv)
-    make("PPO", 1)[0].learn(total_timesteps=64)  # compile the kernels outside every measurement
-    print(f"before: {load()}")
+    make("PPO", 1, args.task)[0].learn(total_timesteps=64)  # compile the kernels outside every measurement
+    print(f"task {args.task}; before: {load()}")
     rows = measure(args, "as the machine is")
     if args.contention:
         with busy_process(args.busy_seconds) as spinning:
