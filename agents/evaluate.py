@@ -355,7 +355,7 @@ def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200)
         ax_f.plot(x, tr["force"], lw=1.2, color="C0")
         span = np.flatnonzero(tr["spanning"] > 0)
         ax_f.plot(x[span], tr["force"][span], "v", color="C3", ms=5)
-        ax_f.set_ylabel("(F-F0)/F_scale")
+        ax_f.set_ylabel("(F-F0)/F_unit")
         ax_f.set_title(f"{name}", loc="left", fontsize=11)
         ax_c.step(x, tr[key], where="post", lw=1.2, color="C2")
         ax_c.set_ylabel(key)
@@ -377,8 +377,11 @@ def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200)
     handles = [Line2D([], [], color="C0", lw=1.2, label="force"),
                Line2D([], [], color="C3", marker="v", ls="", ms=5, label="spanning avalanche"),
                Line2D([], [], color="C2", lw=1.2, label=f"{key} setting")]
-    fig.suptitle(f"control={control}: first {window} decisions of held-out episode seed {results['seed']}",
-                 fontsize=12)
+    title = f"control={control}: first {window} decisions of held-out episode seed {results['seed']}"
+    k_t = results["controllers"].get(names[0], {}).get("medium_k_t", {}).get("values")
+    if results.get("media") is not None and k_t:  # the episode's hidden medium (the traces are episode 0's)
+        title += f", hidden medium k_t = {k_t[0]:.0f}"
+    fig.suptitle(title, fontsize=12)
     fig.legend(handles=handles, loc="upper right", ncol=3, fontsize=8, frameon=False,
                bbox_to_anchor=(0.99, 0.985 - 0.25 / fig.get_figheight()))
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.45 / fig.get_figheight()))
