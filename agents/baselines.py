@@ -57,17 +57,14 @@ class Controller:
 
 @dataclass
 class ConstantController(Controller):
-    """The same action every decision: a fixed K, a fixed v, or both (``action`` in [-1, 1]^dim);
-    a 2-d ``action`` gives every sub-environment its own constant (one row each)."""
+    """The same action every decision: a fixed K, a fixed v, or both (``action`` in [-1, 1]^dim)."""
 
     action: Sequence[float]
     name: str = "constant"
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        a = np.asarray(self.action, dtype=np.float64)
-        if a.ndim == 2:
-            return a[:obs.shape[0]]
-        return np.repeat(a.reshape(1, -1), obs.shape[0], axis=0)
+        a = np.asarray(self.action, dtype=np.float64).reshape(1, -1)
+        return np.repeat(a, obs.shape[0], axis=0)
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "action": [float(x) for x in self.action]}

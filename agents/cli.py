@@ -76,7 +76,7 @@ def tool_main(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
 # ----------------------------------------------------------------- output paths
 def check_writable_dir(path: str | Path, what: str = "--out") -> Path:
     """``path`` if it is, or can be created as, a directory this process can write in: ``ToolError`` naming
-    ``what`` otherwise.  One check for every tool, the command line's (``jam_env.cli.output_dir_problem``): a
+    ``what`` otherwise.  One check for every tool, the command line's (``jam_env._files.output_dir_problem``): a
     real write in the nearest existing directory, removed again, so it leaves nothing and catches what
     permission bits alone do not (root, read-only mounts, a full disk)."""
     problem = output_dir_problem(Path(path))

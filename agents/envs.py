@@ -20,6 +20,12 @@ def task_config(env_kwargs: dict) -> TaskConfig:
     return TaskConfig.from_kwargs(**{k: v for k, v in env_kwargs.items() if k not in VECTOR_ONLY_KWARGS})
 
 
+def episode_k_t(env: Any):
+    """Each sub-environment's collective stiffness ``k_t`` this episode, read from the native vector env's
+    batch: privileged (the medium is hidden from the agent), for the controllers that are told it."""
+    return env.unwrapped._batch.media["k_t"]
+
+
 class TimedVecEnv:
     """Mixin-free timing wrapper: counts wall seconds spent in the env's ``reset``/``step_wait``."""
 

@@ -362,7 +362,7 @@ def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200)
     if key == "K":
         setting_axes[0].set_yscale("log")
         setting_axes[0].set_ylim(low / 1.25, high * 1.25)
-        # Labelled decades (1, 10, 100 for the default range), and 1-2-5 steps when the range spans
+        # Labelled decades (100, 1000, 10000 for JamDrag-v0's range), and 1-2-5 steps when the range spans
         # less than two decades: fixed ticks, as matplotlib's LogLocator labels nothing on a panel this short.
         steps = (1.0,) if high / low >= 100 else (1.0, 2.0, 5.0)
         ticks = [m * 10.0**e for e in range(int(np.floor(np.log10(low))), int(np.ceil(np.log10(high))) + 1)
@@ -373,7 +373,7 @@ def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200)
     else:
         pad = 0.1 * (high - low)  # a setting at either end of the range stays clear of the frame
         setting_axes[0].set_ylim(low - pad, high + pad)
-    axes[-1].set_xlabel("decision (2 time units each)")
+    axes[-1].set_xlabel(f"decision ({config.decision_time:g} time units each)")
     handles = [Line2D([], [], color="C0", lw=1.2, label="force"),
                Line2D([], [], color="C3", marker="v", ls="", ms=5, label="spanning avalanche"),
                Line2D([], [], color="C2", lw=1.2, label=f"{key} setting")]

@@ -34,7 +34,7 @@ from jam_env.engine.observation import feature_slices, latest_index
 
 from .baselines import Controller, run_episodes
 from .cli import tool_main
-from .envs import task_config
+from .envs import episode_k_t, task_config
 
 #: Where in each bin of log k0 the tuning media and the evaluation media sit.
 TRAIN_OFFSET = 0.25
@@ -161,7 +161,8 @@ def _play_constants(env_kwargs, actions, seeds, k0, max_episode_steps, progress_
     medium ``k0``."""
     n = len(actions)
     env = jam_env.JamDragVectorEnv(n, max_episode_steps=max_episode_steps, **env_kwargs)
-    env.reset(seed=list(seeds), options={"medium": {"k0": float(k0)}} if "medium_prior" in env_kwargs else None)
+    fixed = {"medium": {"k0": float(k0)}} if task_config(env_kwargs).medium_prior is not None else None
+    env.reset(seed=list(seeds), options=fixed)
     total = np.zeros(n)
     terms = np.zeros((n, len(jam_env.REWARD_TERMS)))
     alive = np.ones(n, dtype=bool)
@@ -187,8 +188,7 @@ class ClairvoyantController(Controller):
     name: str = "clairvoyant constant"
 
     def act(self, env: Any, obs: np.ndarray) -> np.ndarray:
-        k_t = env.unwrapped._batch.medium_info[:, -1]
-        return action_for_K(self.env_kwargs, self.table.K_star(k_t))[:, None]
+        return action_for_K(self.env_kwargs, self.table.K_star(episode_k_t(env)))[:, None]
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:  # pragma: no cover - act() is the interface
         raise TypeError("the clairvoyant constant needs the env: call act(env, obs)")
@@ -291,7 +291,7 @@ class WorkspaceController(Controller):
         self._force, self._cylinder = slices["force"].stop - 1, slices["cylinder"].start
 
     def act(self, env: Any, obs: np.ndarray) -> np.ndarray:
-        K = self.table.K_star(env.unwrapped._batch.medium_info[:, -1])
+        K = self.table.K_star(episode_k_t(env))
         high = obs[:, self._force] > self.threshold
         stiffen = high if self.direction > 0 else ~high
         swing = np.where(stiffen, self.factor, 1.0 / self.factor)

@@ -1,16 +1,18 @@
 """The multi-seed study: PPO over several training seeds per control mode, against the baselines and the oracle.
 
 For every ``--control`` it trains PPO once per seed (``--seeds``, in ``--workers``
-parallel processes), tunes the constant and the threshold rule once on training
-seeds, plays the oracle once, and evaluates everything on the same held-out
-episodes.  Reported per control: each seed's held-out mean return and per-distance
-metrics; the interquartile mean (IQM) of the seeds' returns with a bootstrap 95%
-interval over seeds; the baselines' and oracle's means with t intervals; and PPO's
-share of the oracle's gain over the best constant (IQM over seeds).
+parallel processes), tunes the baselines once on training seeds (on a task with a
+hidden medium: the constant table, the clairvoyant constant and the probe rule; the
+threshold rule), plays them and the oracle once, and evaluates everything on the same
+held-out episodes.  Reported per control: each seed's held-out mean return and
+per-distance metrics; the interquartile mean (IQM) of the seeds' returns with a
+bootstrap 95% interval over seeds; the baselines' and oracle's means with intervals
+from a bootstrap within each medium; and each controller's share of the gap between
+the best constant and the clairvoyant constant (PPO's paired by episode over seeds).
 
 The study directory is resumable: a seed whose ``training.json`` records a finished
-run is not trained again, and the baselines and the oracle are kept in
-``baselines_<control>.json`` / ``oracle_<control>.json``.  A directory made for
+run is not trained again, and the baselines and their evaluation are kept in
+``baselines_<control>.json`` / ``reference_<control>.json``.  A directory made for
 other settings (task, budget, episodes) is refused rather than mixed.
 
 Writes ``study.json``, ``study.md`` and ``study_<control>.png`` into ``--out``.

@@ -249,8 +249,7 @@ def train(**settings: Any) -> dict[str, Any]:
     out = check_writable_dir(args.out)  # before any work: the first checkpoint would find out too late
     out.mkdir(parents=True, exist_ok=True)
     recipe = Recipe.load(args.hyperparams, args.task)
-    env_kwargs = {**jam_env.TASK_IDS[args.task], **recipe.env_kwargs, **(args.env_kwargs or {}),
-                  "control": args.control}
+    env_kwargs = recipe.task_kwargs({**(args.env_kwargs or {}), "control": args.control})
     total = int(args.timesteps if args.timesteps is not None else recipe.n_timesteps)
 
     state = resumed_state(args, env_kwargs)
@@ -336,8 +335,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HyperparamError as err:
         parser.error(str(err))
     env_kwargs = parse_env_overrides(args.env_kwarg)
-    check_env_kwargs(parser, {**jam_env.TASK_IDS[args.task], **recipe.env_kwargs, **env_kwargs}, [args.control],
-                     recipe.n_envs)
+    check_env_kwargs(parser, recipe.task_kwargs(env_kwargs), [args.control], recipe.n_envs)
     result = train(out=args.out, timesteps=args.timesteps, seed=args.seed, task=args.task, control=args.control,
                    env_kwargs=env_kwargs, resume=args.resume,
                    checkpoint_every=args.checkpoint_every, hyperparams=args.hyperparams,

@@ -100,7 +100,7 @@ def ppo_setup(task: str = TASK) -> dict[str, Any]:
 
 def build_config(env_runners: int, envs_per_runner: int, batch: int, minibatch: int, epochs: int, seed: int,
                  setup: str = "vector_entry_point", task: str = TASK):
-    """RLlib's PPO on ``JamDrag-v0`` in one of ``SETUPS``; ``"vector_entry_point"`` steps the native vector env."""
+    """RLlib's PPO on ``task`` in one of ``SETUPS``; ``"vector_entry_point"`` steps the native vector env."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
@@ -186,8 +186,6 @@ class SB3Trainer:
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
 
-        import jam_env
-
         from .envs import make_vec_env
         from .train_ppo import quiet_logger
         from .zoo import Recipe
@@ -195,7 +193,7 @@ class SB3Trainer:
         self.name = "SB3"
         recipe = Recipe.load(env_id=task)
         self.n_envs = recipe.n_envs
-        env_kwargs = {**jam_env.TASK_IDS[task], **recipe.env_kwargs, "parallel": False}
+        env_kwargs = recipe.task_kwargs({"parallel": False})
         self.venv, _ = make_vec_env(self.n_envs, seed, env_kwargs, recipe.normalize, recipe.gamma)
         self.model = PPO(recipe.policy, self.venv, seed=seed, device="cpu", **recipe.ppo)
         quiet_logger(self.model)  # no SB3-<date> directory in the temp dir
@@ -395,7 +393,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if value is not None and value < 1:
             parser.error(f"--{flag.replace('_', '-')} must be at least 1; got {value}")
     check_seed(parser, args)
-    setup = ppo_setup()
+    setup = ppo_setup(args.task)
     if (args.minibatch or setup["minibatch"]) > (args.batch or setup["batch"]):
         parser.error(f"--minibatch {args.minibatch or setup['minibatch']} is larger than --batch "
                      f"{args.batch or setup['batch']}")

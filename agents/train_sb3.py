@@ -19,22 +19,18 @@ from typing import Any
 
 import numpy as np
 
-import jam_env
-
 from .baselines import EVAL_SEED, run_episodes
 from .cli import check_writable_dir
 from .models import PolicyController
 from .train_ppo import save_model, train
-from .zoo import HYPERPARAMS_DIR, HyperparamError, algo_class, hyperparams_path, load_hyperparams
+from .zoo import HYPERPARAMS_DIR, HyperparamError, algo_class, hyperparams_path, load_hyperparams, task_env_kwargs
 
 #: What the trained agents set.
 CONTROL = "stiffness"
 
 def task_kwargs(task: str, hp: dict[str, Any] | None = None, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """The env keyword arguments of a registered task id, with the hyperparameters' and ``extra`` on top."""
-    if task not in jam_env.TASK_IDS:
-        raise ValueError(f"unknown task {task!r}; choose from {', '.join(jam_env.TASK_IDS)}")
-    return {**jam_env.TASK_IDS[task], **((hp or {}).get("env_kwargs") or {}), **(extra or {}), "control": CONTROL}
+    return {**task_env_kwargs(task, (hp or {}).get("env_kwargs"), extra), "control": CONTROL}
 
 
 def _curve_callback(curve: list[list[float]]):
@@ -62,14 +58,13 @@ def train_sb3(algo: str, *, task: str, out: str | Path, timesteps: int, seed: in
     out.mkdir(parents=True, exist_ok=True)
     hp = load_hyperparams(algo, task, hyperparams_dir)
     kwargs = task_kwargs(task, hp, env_kwargs)
-    if algo == "ppo":
-        kwargs.pop("control")
+    if algo == "ppo":  # train_ppo merges the task's and its block's keyword arguments itself
         t0 = time.perf_counter()
         extra = {}
         if Path(hyperparams_dir).resolve() != HYPERPARAMS_DIR.resolve():
             extra["hyperparams"] = hyperparams_path("ppo", hyperparams_dir)
-        summary = train(out=out, timesteps=timesteps, seed=seed, control=CONTROL, env_kwargs=kwargs, resume=False,
-                        progress=False, **extra)
+        summary = train(out=out, timesteps=timesteps, seed=seed, task=task, control=CONTROL, env_kwargs=env_kwargs,
+                        resume=False, progress=False, **extra)
         wall = time.perf_counter() - t0
         curve = []
         state = out / "checkpoint" / "state.json"

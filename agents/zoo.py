@@ -134,6 +134,15 @@ def load_hyperparams(algo: str, env_id: str, directory: str | Path = HYPERPARAMS
     return hp
 
 
+def task_env_kwargs(task: str, block_env_kwargs: dict[str, Any] | None = None,
+                    overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A training's env keyword arguments: the registered task's, then its hyperparameter block's
+    ``env_kwargs``, then ``overrides``; ``ValueError`` for a task id that is not registered."""
+    if task not in jam_env.TASK_IDS:
+        raise ValueError(f"unknown task {task!r}; choose from {', '.join(jam_env.TASK_IDS)}")
+    return {**jam_env.TASK_IDS[task], **(block_env_kwargs or {}), **(overrides or {})}
+
+
 @dataclasses.dataclass
 class Recipe:
     """``ppo.yml``'s block split into what the script uses and what goes to ``PPO(...)``."""
@@ -144,6 +153,7 @@ class Recipe:
     policy: str
     env_kwargs: dict[str, Any]
     ppo: dict[str, Any]
+    env_id: str = DEFAULT_ENV_ID
 
     @classmethod
     def load(cls, path: str | Path | None = None, env_id: str = DEFAULT_ENV_ID) -> Recipe:
@@ -151,7 +161,11 @@ class Recipe:
         hp = load_hyperparams("ppo", env_id, path=path)
         return cls(n_envs=int(hp.pop("n_envs", 8)), n_timesteps=int(hp.pop("n_timesteps", 100_000)),
                    normalize=hp.pop("normalize", None), policy=hp.pop("policy", "MlpPolicy"),
-                   env_kwargs=hp.pop("env_kwargs", {}), ppo=hp)
+                   env_kwargs=hp.pop("env_kwargs", {}), ppo=hp, env_id=env_id)
+
+    def task_kwargs(self, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The env keyword arguments of a training on this recipe (``task_env_kwargs`` of its task)."""
+        return task_env_kwargs(self.env_id, self.env_kwargs, overrides)
 
     @property
     def gamma(self) -> float:

@@ -45,7 +45,7 @@ def task_setup(task: str) -> tuple[Recipe, dict]:
     """``ppo.yml``'s recipe for ``task`` and the env keyword arguments ``agents.train_ppo`` gives it
     (the registered task's, then the recipe's)."""
     recipe = Recipe.load(env_id=task)
-    return recipe, {**jam_env.TASK_IDS[task], **recipe.env_kwargs}
+    return recipe, recipe.task_kwargs()
 
 
 def make(algo: str, threads: int, task: str, seed: int = 0):
