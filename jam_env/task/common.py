@@ -77,9 +77,9 @@ def step_info(b, e: int) -> dict[str, Any]:
 
 
 def reset_info(b, e: int) -> dict[str, float]:
-    """The info dict of env ``e`` after a reset."""
+    """The info dict of env ``e`` after a reset (the last history decision's outputs, as the vector env
+    reports them)."""
     info = step_info(b, e)
-    info["force"] = b.force(e)
     return {key: info[key] for key in RESET_INFO_KEYS}
 
 

@@ -259,7 +259,8 @@ class JamDragEnv(gym.Env):
             self._renderer.record(b, 0)
             if self.render_mode == "human":
                 self.render()
-        return b.obs[0].copy(), reward, terminated, False, self._only_info_keys(step_info(b, 0))
+        info = {} if self.info_keys == () else self._only_info_keys(step_info(b, 0))
+        return b.obs[0].copy(), reward, terminated, False, info
 
     def _only_info_keys(self, info: dict[str, Any]) -> dict[str, Any]:
         return info if self.info_keys is None else {key: info[key] for key in self.info_keys if key in info}

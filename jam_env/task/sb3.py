@@ -49,6 +49,10 @@ from ..errors import InvalidArgumentError, unexpected_keyword
 from .common import RESET_INFO_KEYS, check_options, check_seed
 from .vector import JamDragVectorEnv, check_episode_limit
 
+#: The infos the adapter reads of the vector env (its step infos and the reset infos it keeps): the vector
+#: env builds only these, not its whole info table, at every step.
+SB3_INFO_KEYS = tuple(dict.fromkeys(("force", "mean_force", *RESET_INFO_KEYS)))
+
 #: Attributes with one value per sub-environment: ``name -> (vector env, index) -> value``.
 PER_ENV_ATTRS = {
     "np_random": lambda venv, e: venv._rngs[e],
@@ -70,7 +74,7 @@ class JamDragSB3VecEnv(VecEnv):
     ``VecEnv.seed``); later resets continue each sub-environment's stream.
 
     Threads: the adapter sets nothing global.  The vector env's default ``parallel="auto"``
-    runs whichever kernel is measured faster beside the learner (see ``jam_env.kernel_choice``);
+    runs whichever kernel is measured faster beside the learner (see ``jam_env.task.kernel_choice``);
     give torch one thread on a shared machine (``torch.set_num_threads(1)``,
     ``benchmarks/ppo_profile.py`` measures 1 against 2).
     """
@@ -85,7 +89,7 @@ class JamDragSB3VecEnv(VecEnv):
                                        "(its infos are SB3's: force, mean_force and the episode's end)")
         seed = check_seed(seed)
         self.venv = JamDragVectorEnv(num_envs, max_episode_steps=_episode_limit(max_episode_steps),
-                                     autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+                                     autoreset_mode=AutoresetMode.SAME_STEP, info_keys=list(SB3_INFO_KEYS), **kwargs)
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: np.ndarray | None = None
         self.render_mode = None
