@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ..engine.decision import TASK_DTYPE
+from ..engine.decision import TASK_DTYPE, controls_from_action
 from ..engine.observation import obs_dim
 from ..engine.params import DragParams, check_scale
 from ..engine.reward import DEFAULT_WEIGHTS, TERM_NAMES
@@ -393,11 +393,8 @@ def control_bounds(config: TaskConfig) -> tuple[float, float, float, float]:
 
 
 def start_controls(config: TaskConfig) -> tuple[float, float]:
-    """``(K, v)`` of the start action (burn-in and history fill), as ``decision.controls_from_action`` maps it."""
-    K_lo, K_hi, v_lo, v_hi = control_bounds(config)
-    a0, a1 = config.start_action
-    a_v = a1 if config.control == "both" else a0
-    return K_lo * (K_hi / K_lo) ** ((a0 + 1.0) / 2.0), v_lo + (v_hi - v_lo) * (a_v + 1.0) / 2.0
+    """``(K, v)`` of the start action (burn-in and history fill): ``decision.controls_from_action``'s own."""
+    return controls_from_action.py_func(config.task_record().view(np.recarray)[0], *config.start_action)
 
 
 def loading_per_decision(config: TaskConfig, params: DragParams, K: float, v: float) -> float:
