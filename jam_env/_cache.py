@@ -2,7 +2,7 @@
 
 numba's own on-disk cache keys a kernel by its own source file.  Our kernels
 inline helpers and read constants from other modules (``engine/rng.py``,
-``task.py``, ...), so editing or upgrading one of those left old machine code
+``task/config.py``, ...), so editing or upgrading one of those left old machine code
 in use: a silent wrong answer.  Here every jam_env kernel is keyed instead by a
 *fingerprint*: the package version and a hash of every ``.py`` file of the
 package.  Any change to any of them recompiles every kernel.

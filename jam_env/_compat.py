@@ -5,7 +5,8 @@ envs, render, SB3 adapter) in ``jam_env.task`` and the paper's reproduction in
 ``jam_env.paper``.  ``MOVED`` maps every old module path to its new one; importing an old
 path warns once and hands back the new module itself (same object, so ``isinstance``
 checks and pickles keep working).  ``jam_env.task`` kept its name: it is now a package
-that exports what the module did.
+that exports the task's public names (``TaskConfig``, ``CONTROLS``, ``REWARD_TERMS``, ``SCENES``); the
+old module's helpers live in ``jam_env.task.config``.
 """
 
 from __future__ import annotations

@@ -156,7 +156,7 @@ class DragBatch:
     # ------------------------------------------------------------ media
     def set_medium(self, e: int, values: Any) -> None:
         """Sub-environment ``e``'s medium becomes the config's scene with these medium values
-        (``config.medium_fields``); ``ValueError`` if they lie outside the config's prior."""
+        (``task.config.MEDIUM_FIELDS``); ``ValueError`` if they lie outside the config's prior."""
         params = self.config.medium_params(values)
         medium_record(params, out=self.media[e:e + 1])
         self.max_du[e] = self.config.max_compression_for(params)

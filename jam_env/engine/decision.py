@@ -1,7 +1,8 @@
 """The compiled decision: action -> holder -> resolved loading -> engine -> observation and reward.
 
-One decision (``env_decision``) maps the action to ``(K, v)``, applies the holder (the stop's
-stroke), picks the number of sub-steps that resolves the loading, runs the event-driven engine
+One decision (``env_call``: ``begin_decision``, the engine, ``end_decision``) maps the action to
+``(K, v)``, applies the holder (the stop's stroke or the impedance holder's virtual anchor), picks
+the number of sub-steps that resolves the loading, runs the event-driven engine
 (``fast.fast_run``) on the sub-environment's row and turns its statistics into what the decision
 moved (``OUT_FIELDS``), the reward terms (``reward.py``) and the observation
 (``observation.py``).  The single environment is a batch of one, so ``make`` and ``make_vec``
@@ -348,7 +349,7 @@ def step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, 
         terminated[e] = end
 
 
-# The entry points below hand ``step_or_reset`` (and through it ``env_reset`` and ``env_decision``) the env
+# The entry points below hand ``step_or_reset`` (and through it ``env_call``) the env
 # index as a plain int64: prange's index is a uint64 and a constant 0 would be a ``Literal[int](0)``, and
 # numba compiles the whole chain below once per argument type.  One type means the single env, the serial
 # and the parallel kernel share every compiled callee.

@@ -3,8 +3,8 @@
 A decision's reward is ``sum_i w_i * term_i``.  ``REWARD_TERMS`` declares every term: its name
 (the key ``info["reward_<name>"]`` and of ``reward_weights``), its default weight and what it
 measures.  ``Term`` numbers them in that order.  ``reward_terms`` writes every term of one
-decision.  Adding a term is one row here plus one line in ``reward_terms`` (docs/usage.md,
-"Adding a reward term", shows the diff).
+decision.  Adding a term is one row here plus one line in ``reward_terms`` (docs/extending.md,
+"A reward term", shows the diff).
 
 Lengths are counted in units of ``ell = v_ref*decision_time`` (the medium's advance per
 decision at the scene's velocity), forces as ``(F - F0)/F_unit`` (``observation.normalised_force``).

@@ -79,7 +79,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         max_episode_steps: truncation after this many decisions (None: never).
         parallel: ``"auto"`` (default): run whichever of the parallel and the serial
             kernel is measured faster on this machine now, re-checked now and then
-            (``jam_env.kernel_choice``); ``True``: always spread the sub-environments
+            (``jam_env.task.kernel_choice``); ``True``: always spread the sub-environments
             over numba's threads (fastest on an idle machine, but a step waits for a
             descheduled thread when another process takes a core); ``False``: the
             calling thread only.  Results are bit-identical in every case.
