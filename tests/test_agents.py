@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import jam_env
-from jam_env.engine.observation import latest_index
+from jam_env.engine.observation import latest_index, obs_dim
 
 pytest.importorskip("stable_baselines3")
 
@@ -130,8 +130,8 @@ def test_sweep_finds_known_optimum_of_toy_reward():
 
 def test_threshold_rule_switches_on_force():
     rule = ThresholdController(0.5, low=[-1.0], high=[1.0], force_index=latest_index(16, "force"))
-    obs = np.zeros((2, 19), dtype=np.float32)
-    obs[0, 15] = 0.7
+    obs = np.zeros((2, obs_dim(16)), dtype=np.float32)
+    obs[0, latest_index(16, "force")] = 0.7
     assert rule(obs).tolist() == [[1.0], [-1.0]]
     stats = run_episodes(ConstantController([0.0]), n_episodes=2, seed=3, num_envs=2, max_episode_steps=20,
                          control="velocity")

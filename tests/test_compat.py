@@ -61,4 +61,4 @@ def test_new_paths_import_without_warnings():
 def test_moved_table_names_real_modules():
     for new in MOVED.values():
         assert (ROOT / Path(*new.split("."))).with_suffix(".py").exists() or (ROOT / Path(*new.split("."))).is_dir()
-    assert json.dumps(MOVED)  # plain strings only
+    assert all(isinstance(old, str) and isinstance(new, str) for old, new in MOVED.items())  # plain strings only
