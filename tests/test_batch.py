@@ -119,3 +119,52 @@ def test_the_out_record_is_a_plain_float_table():
     b = DragBatch(TaskConfig.from_kwargs(), 3)
     assert b.out_rows().shape == (3, decision.OUT_LEN) and np.shares_memory(b.out_rows(), b.out)
     assert decision.OUT_LEN == len(decision.OUT_FIELDS) + len(b.out[0]["stats"])
+
+
+SHARED_COMPILE = """
+import gymnasium as gym, numpy as np, jam_env
+from jam_env.engine import decision, fast
+jam_env.Simulator(jam_env.DragParams.paper(), 0).advance(100)
+env = gym.make("JamDragStroke-v0"); env.reset(seed=0); env.step(np.zeros(1, np.float32))
+venv = gym.make_vec("JamDragStroke-v0", num_envs=3, parallel=False); venv.reset(seed=0)
+venv.step(np.zeros((3, 1), np.float32))
+print(len(fast.fast_run.signatures), len(decision.batch_step_serial.signatures), len(decision.end_decision.signatures))
+"""
+
+
+def test_the_simulator_the_env_and_the_vector_env_share_one_compiled_engine(tmp_path):
+    """One signature each: the env hands the engine its statistics as a plain array, as the
+    ``Simulator`` does, and the single env runs the serial batch kernel.  A fresh process with an
+    empty kernel cache, so that everything is compiled there (a callee loaded inside its caller's
+    cached code is not listed) and nothing else this session compiled is counted."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "JAM_ENV_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", SHARED_COMPILE], capture_output=True, text=True, timeout=600,
+                         env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["1", "1", "1"], out.stdout
+
+
+def test_the_single_env_kernel_call_survives_copies_and_pickles():
+    """The single env's compiled call is bound to its batch's arrays: a copy or an unpickled env makes its
+    own, and steps exactly as the original does, without touching it."""
+    import copy
+    import pickle
+
+    env = gym.make("JamDragStroke-v0").unwrapped
+    env.reset(seed=4)
+    env.step(np.array([0.3], np.float32))
+    twins = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    before = env._batch.fbuf.copy()
+    for twin in twins:
+        assert twin._batch._single_call is None or twin._batch._single_call[1][0] is twin._batch.fbuf
+    results = [[t.step(np.array([a], np.float32))[:2] for a in (-1.0, 0.5, 1.0)] for t in twins]
+    np.testing.assert_array_equal(env._batch.fbuf, before)  # the original was not stepped by its twins
+    mine = [env.step(np.array([a], np.float32))[:2] for a in (-1.0, 0.5, 1.0)]
+    for got in results:
+        for (obs, reward), (obs0, reward0) in zip(got, mine):
+            np.testing.assert_array_equal(obs, obs0)
+            assert reward == reward0

@@ -25,16 +25,15 @@ from .decision import (
     STAGE_DONE,
     batch_step,
     batch_step_serial,
-    single_reset,
-    single_step,
 )
+from .jit import compiled_function
 from .medium import medium_record
 from .memory import check_memory
 from .observation import N_CHANNELS
 from .reward import N_TERMS
 from .rows import row_layouts
 
-__all__ = ["DragBatch", "batch_step", "batch_step_serial", "single_reset", "single_step"]
+__all__ = ["DragBatch", "batch_step", "batch_step_serial"]
 
 
 class DragBatch:
@@ -80,6 +79,8 @@ class DragBatch:
         #: What the last kernel call left of each sub-environment's step or reset (``decision.STAGE_*``;
         #: ``run``); scratch between the calls of one split run, not saved.
         self.stages = np.zeros(num_envs, dtype=np.int64)
+        #: The single env's compiled kernel and its arguments (``_single``), made on first use.
+        self._single_call: tuple | None = None
 
     # ------------------------------------------------------------ kernels
     def kernel_args(self, actions: np.ndarray, mode: np.ndarray, phases: np.ndarray,
@@ -87,7 +88,8 @@ class DragBatch:
         """The arguments of ``batch_step``/``batch_step_serial`` for these actions, modes (``decision.MODE_*``),
         sawtooth phases of the resets and work budget per sub-environment (``fast.fast_run``; ``inf``: none)."""
         return (self.fbuf, self.ibuf, self.keys, self.jdepth, self.media, self.max_du, self.task, actions, mode,
-                phases, self.hist, self.obs, self.rewards, self.terms, self.out, self.terminated, self.stages, budget)
+                phases, self.hist, self.obs, self.rewards, self.terms, self.out, self._out_rows, self.terminated,
+                self.stages, budget, 0, self.num_envs)
 
     def run(self, call: Callable[[tuple, bool], None], actions: np.ndarray, mode: np.ndarray, phases: np.ndarray,
             work: float, comparable: bool = False) -> None:
@@ -128,30 +130,47 @@ class DragBatch:
         One compiled call, unless the task's most expensive decision is estimated above
         ``simulator.WORK_PER_CALL`` (``TaskConfig.step_work``): then in several (``run``), same result.
         """
-        if self.config.step_work <= simulator.WORK_PER_CALL:
-            reward, terminated = single_step(self.fbuf, self.ibuf, self.keys, self.jdepth, self.media, self.max_du,
-                                             self.task, a0, a1, self.hist, self.obs, self.terms, self.out)
-            self.rewards[0] = reward  # as the batch kernels keep them (a saved state holds them)
-            self.terminated[0] = terminated
-            return reward, terminated
-        self._run_single(MODE_STEP, np.array([[a0, a1]]), 0.0, self.config.step_work)
+        if self.config.step_work > simulator.WORK_PER_CALL:
+            self._run_single(MODE_STEP, np.array([[a0, a1]]), 0.0, self.config.step_work)
+        else:
+            call, step_args, _, actions, _ = self._single()
+            actions[0, 0] = a0
+            actions[0, 1] = a1
+            call(*step_args)
         return float(self.rewards[0]), bool(self.terminated[0])
 
     def reset_single(self, phase: float) -> None:
         """Reset sub-environment 0 (its key and medium set beforehand) at sawtooth phase ``phase``
         (in several compiled calls if ``TaskConfig.reset_work`` is above ``simulator.WORK_PER_CALL``)."""
-        if self.config.reset_work <= simulator.WORK_PER_CALL:
-            single_reset(self.fbuf, self.ibuf, self.keys, self.jdepth, self.media, self.max_du, self.task, phase,
-                         self.hist, self.obs, self.terms, self.out)
-            self.rewards[0] = 0.0
-            self.terminated[0] = False
+        if self.config.reset_work > simulator.WORK_PER_CALL:
+            self._run_single(MODE_RESET, np.zeros((1, 2)), phase, self.config.reset_work)
             return
-        self._run_single(MODE_RESET, np.zeros((1, 2)), phase, self.config.reset_work)
+        call, _, reset_args, _, phases = self._single()
+        phases[0] = phase
+        call(*reset_args)
+
+    def _single(self) -> tuple:
+        """``(call, step_args, reset_args, actions, phases)``: the serial kernel compiled for sub-environment 0's
+        arguments (``jit.compiled_function``), its arguments for a step and for a reset, and the ``actions``
+        and ``phases`` arrays in them that the caller fills."""
+        if self._single_call is None:
+            actions = np.zeros((1, 2))  # the kernel reads column 1 only for two-component actions
+            phases = np.zeros(1)
+            step_args = self.kernel_args(actions, np.array([MODE_STEP], dtype=np.int8), phases)
+            reset_args = self.kernel_args(actions, np.array([MODE_RESET], dtype=np.int8), phases)
+            self._single_call = (compiled_function(batch_step_serial, step_args), step_args, reset_args, actions,
+                                 phases)
+        return self._single_call
 
     def _run_single(self, mode: int, actions: np.ndarray, phase: float, work: float) -> None:
         """Sub-environment 0's step or reset through the serial batch kernel, split by ``run``."""
         self.run(lambda args, _: batch_step_serial(*args), actions, np.array([mode], dtype=np.int8),
                  np.array([phase]), work)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_single_call"] = None  # a compiled function and this batch's arrays: made again on first use
+        return state
 
     # ------------------------------------------------------------ media
     def set_medium(self, e: int, values: Any) -> None:

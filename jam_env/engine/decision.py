@@ -1,12 +1,13 @@
 """The compiled decision: action -> holder -> resolved loading -> engine -> observation and reward.
 
-One decision (``env_call``: ``begin_decision``, the engine, ``end_decision``) maps the action to
-``(K, v)``, applies the holder (the stop's stroke or the impedance holder's virtual anchor), picks
-the number of sub-steps that resolves the loading, runs the event-driven engine
-(``fast.fast_run``) on the sub-environment's row and turns its statistics into what the decision
-moved (``OUT_FIELDS``), the reward terms (``reward.py``) and the observation
-(``observation.py``).  The single environment is a batch of one, so ``make`` and ``make_vec``
-produce the same trajectories bit for bit.
+One decision (``begin_decision``, the engine, ``end_decision``) maps the action to ``(K, v)``,
+applies the holder (the stop's stroke or the impedance holder's virtual anchor), picks the number
+of sub-steps that resolves the loading, runs the event-driven engine (``fast.fast_run``) on the
+sub-environment's row and turns its statistics into what the decision moved (``OUT_FIELDS``), the
+reward terms (``reward.py``) and the observation (``observation.py``).  ``batch_step_serial``
+runs the steps and resets of a range of sub-environments; the single environment is a batch of
+one that calls it too, so ``make`` and ``make_vec`` run the same compiled code and produce the same
+trajectories bit for bit.
 
 The kernels read three typed records (numpy structured scalars, fields by name):
 
@@ -14,15 +15,22 @@ The kernels read three typed records (numpy structured scalars, fields by name):
 * ``media[e]`` (``medium.MEDIUM_DTYPE``): sub-environment ``e``'s medium (``medium.medium_record``);
 * ``out[e]`` (``OUT_DTYPE``): what ``e``'s last decision did, and the holder's state it carries on.
 
-The kernels' other arguments, in their order (``DragBatch.kernel_args`` builds them): the packed
+The batch kernels' arguments, in their order (``DragBatch.kernel_args`` builds them): the packed
 engine rows ``fbuf``, ``ibuf`` (``rows.py``), the seed keys ``keys``, the spring depths ``jdepth``,
 the media, the sub-step bounds ``max_du[e]``, the task record (a one-element array), the actions
 ``actions[e]``, what to do with each sub-environment ``mode[e]`` (``MODE_*``), the resets' sawtooth
 phases ``phases[e]``, the history channels ``hist[e]``, observations ``obs[e]``, rewards, reward
-terms ``terms[e]``, ``out``, the episode ends ``terminated[e]``, what a call left of each step or
-reset ``stages[e]`` (``STAGE_*``), and the work ``budget`` of a call per sub-environment
-(``fast.fast_run``: spring resets, ``inf`` for no limit).  ``e`` is a sub-environment's index and
-``no_i``, ``no_f`` are empty integer and float arrays (no avalanche records are kept).
+terms ``terms[e]``, ``out`` and the same memory as float64 rows ``out_rows[e]`` (the statistics
+``out[e].stats`` are handed to the engine as a slice of these: a plain array, so the env and the
+``Simulator`` share one compiled engine), the episode ends ``terminated[e]``, what a call left of
+each step or reset ``stages[e]`` (``STAGE_*``), the work ``budget`` of a call per sub-environment
+(``fast.fast_run``: spring resets, ``inf`` for no limit), and the range ``first``, ``stop`` of
+sub-environments to run.  ``e`` is a sub-environment's index and ``no_i``, ``no_f`` are empty
+integer and float arrays (no avalanche records are kept).
+
+The engine (``fast_run``), ``begin_decision`` and ``end_decision`` are compiled once each and
+called, not inlined, and the single env has no kernel of its own: a fresh install compiles one
+chain for its first step, whichever env it makes (``benchmarks/cold_start.py`` measures it).
 
 Long resets and decisions are split into calls of bounded work (``DragBatch.run``), so that Ctrl-C
 lands between them: a call stops a sub-environment between two events once its budget is spent and
@@ -112,6 +120,8 @@ OUT_DTYPE = np.dtype([(name, np.float64) for name, _ in OUT_FIELDS] + [("stats",
                      align=True)
 #: ``out`` rows as plain float64: the fields in order, then the statistics.
 OUT_LEN = OUT_DTYPE.itemsize // 8
+#: Where the statistics start in an ``out`` row of float64.
+OUT_STATS = OUT_DTYPE.fields["stats"][1] // 8
 
 #: One decision's summary, what the reward terms are computed from (``reward.reward_terms``).
 Decision = namedtuple("Decision", "K v n_sub dU mean_force advance work n_springs stats")
@@ -208,8 +218,8 @@ def clear_stats(stats):
     stats[STAT_FORCE_MAX] = -np.inf
 
 
-@njit(**INLINE_KERNEL)
-def begin_decision(task, med, springs, o, max_du, a0, a1):
+@njit(**KERNEL)
+def begin_decision(task, med, springs, o, stats, max_du, a0, a1):
     """Start a decision at action ``(a0, a1)``: its controls through the stroke limit, the stop's move
     and the sub-step count go into ``o`` (``K``, ``v``, ``substeps``, ``stop_*``), its statistics are
     cleared.  Returns ``(n_substeps, dU)``."""
@@ -220,7 +230,7 @@ def begin_decision(task, med, springs, o, max_du, a0, a1):
     o.K = K
     o.v = v
     o.substeps = n_sub
-    clear_stats(o.stats)  # accumulated in place: no allocation per step
+    clear_stats(stats)  # accumulated in place: no allocation per step
     return n_sub, dU
 
 
@@ -234,12 +244,12 @@ def run_stage(springs, queue, med, K, dU, n_steps, done, stats, budget, no_i, no
     return steps == left, work
 
 
-@njit(**INLINE_KERNEL)
-def end_decision(task, med, springs, o, n_sub, dU, h, obs_e, terms_e):
+@njit(**KERNEL)
+def end_decision(task, med, springs, o, stats, n_sub, dU, h, obs_e, terms_e):
     """Finish a decision whose engine run is done: what it moved into ``o``, its reward terms into
     ``terms_e``, the sensor readings into the history ``h`` and the observation ``obs_e``.
     Returns ``(reward, terminated)``."""
-    K, v, stats = o.K, o.v, o.stats
+    K, v = o.K, o.v
     force_now = fast.state_force(springs.fstate, springs.istate, med.k_t)
     mean_force = stats[STAT_FORCE_SUM] / max(stats[STAT_STEPS], 1.0)
     advance = relative_advance(n_sub, dU, stats)
@@ -269,11 +279,14 @@ def burn_in_steps(task, med, max_du, phase):
 
 
 @njit(**KERNEL)
-def env_call(fbuf, ibuf, keys, jdepth, media, max_du, task, e, mode, stage, a0, a1, phase, hist, obs, terms, out,
-             budget, no_i, no_f):
-    """Env ``e``'s work in one kernel call: a step (``mode`` ``MODE_STEP``, action ``(a0, a1)``), a reset
-    (``MODE_RESET``, sawtooth phase ``phase``) or the rest of one (``MODE_CONTINUE``: ``stage`` is what
-    the last call returned), doing about ``budget`` work at most (``fast.fast_run``; ``inf``: all of it).
+def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms,
+                      out, out_rows, terminated, stages, budget, first, stop):
+    """Envs ``first`` to ``stop - 1`` in one compiled call on the calling thread (the arguments:
+    ``DragBatch.kernel_args``): env ``e`` takes a step (``mode[e]`` ``MODE_STEP``, action
+    ``actions[e]``), a reset (``MODE_RESET``, sawtooth phase ``phases[e]``), the rest of one
+    (``MODE_CONTINUE``: ``stages[e]`` is what the last call left) or nothing (``MODE_SKIP``), doing
+    about ``budget`` work at most (``fast.fast_run``; ``inf``: all of it).  The single environment (a
+    batch of one), the serial vector kernel and each thread of the parallel one all run this function.
 
     A reset gives fresh springs, a burn-in to the stationary state, then fills the history.  The
     burn-in loads the springs by ``(burn_in + phase)`` threshold widths ``(g1-f0)/k0`` at the finest
@@ -282,111 +295,77 @@ def env_call(fbuf, ibuf, keys, jdepth, media, max_du, task, e, mode, stage, a0, 
     start action, so the first observation is a real force history.  The stop's and the cylinder's
     home is where they stand after the burn-in.
 
-    Returns ``(reward, terminated, stage)``: the step's reward and end (0 and False for a reset), and
-    ``STAGE_DONE`` or the stage a ``MODE_CONTINUE`` call takes up (``STAGE_*``).  The budget stops a
-    stage only between two events, so a call split by it computes what one call would, bit for bit.
+    ``stages[e]`` becomes ``STAGE_DONE`` or the stage a ``MODE_CONTINUE`` call takes up; once a step
+    is done, its reward and end are in ``rewards[e]`` and ``terminated[e]`` (0 and False for a reset).
+    The budget stops a stage only between two events, so a call split by it computes what one call
+    would, bit for bit.
     """
-    med = media[e]
-    o = out[e]
-    springs, queue = env_rows(fbuf, ibuf, keys, jdepth, med, e)
-    h = hist[e]
-    n_sub, dU = np.int64(0), 0.0
-    if mode == MODE_STEP:
-        n_sub, dU = begin_decision(task, med, springs, o, max_du[e], a0, a1)
-        stage = STAGE_DECISION
-    elif mode == MODE_RESET:
-        fast.fast_init(springs, med)
-        clear_stats(o.stats)
-        stage = STAGE_BURN_IN
-    elif stage != STAGE_BURN_IN:  # a decision goes on: its plan again (a pure function of K and v)
-        n_sub, dU = plan_decision(task, med, max_du[e], o.K, o.v)
-    left = budget
-    while True:
-        if stage == STAGE_BURN_IN:
-            K, _ = controls_from_action(task, task.start_a0, task.start_a1)
-            # The step counter starts at 0 with the fresh springs: it counts the burn-in's steps exactly.
-            finished, work = run_stage(springs, queue, med, K, max_du[e], burn_in_steps(task, med, max_du[e], phase),
-                                       springs.istate[fast.I_STEP], o.stats, left, no_i, no_f)
+    t = task[0]
+    for e in range(first, stop):
+        if mode[e] == MODE_SKIP:
+            continue
+        med = media[e]
+        o = out[e]
+        stats = out_rows[e, OUT_STATS:OUT_STATS + STATS_LEN]  # ``o.stats`` as a plain array, as the Simulator's
+        springs, queue = env_rows(fbuf, ibuf, keys, jdepth, med, e)
+        h = hist[e]
+        no_i, no_f = ibuf[e, 0:0], fbuf[e, 0:0]
+        stage = stages[e]
+        n_sub, dU = np.int64(0), 0.0
+        if mode[e] == MODE_STEP:
+            n_sub, dU = begin_decision(t, med, springs, o, stats, max_du[e], actions[e, 0],
+                                       actions[e, 1] if actions.shape[1] > 1 else 0.0)
+            stage = STAGE_DECISION
+        elif mode[e] == MODE_RESET:
+            fast.fast_init(springs, med)
+            clear_stats(stats)
+            stage = STAGE_BURN_IN
+        elif stage != STAGE_BURN_IN:  # a decision goes on: its plan again (a pure function of K and v)
+            n_sub, dU = plan_decision(t, med, max_du[e], o.K, o.v)
+        left = budget
+        while stage != STAGE_DONE:
+            if stage == STAGE_BURN_IN:
+                K, _ = controls_from_action(t, t.start_a0, t.start_a1)
+                # The step counter starts at 0 with the fresh springs: it counts the burn-in's steps exactly.
+                finished, work = run_stage(springs, queue, med, K, max_du[e],
+                                           burn_in_steps(t, med, max_du[e], phases[e]), springs.istate[fast.I_STEP],
+                                           stats, left, no_i, no_f)
+                left -= work
+                if not finished:
+                    break
+                o.K = K
+                o.stop_position = 0.0
+                o.cylinder_position = 0.0
+                stage = STAGE_HISTORY
+                n_sub, dU = begin_decision(t, med, springs, o, stats, max_du[e], t.start_a0, t.start_a1)
+            finished, work = run_stage(springs, queue, med, o.K, dU, n_sub, np.int64(stats[STAT_STEPS]), stats, left,
+                                       no_i, no_f)
             left -= work
             if not finished:
-                return 0.0, False, stage
-            o.K = K
-            o.stop_position = 0.0
-            o.cylinder_position = 0.0
-            stage = STAGE_HISTORY
-            n_sub, dU = begin_decision(task, med, springs, o, max_du[e], task.start_a0, task.start_a1)
-        finished, work = run_stage(springs, queue, med, o.K, dU, n_sub, np.int64(o.stats[STAT_STEPS]), o.stats, left,
-                                   no_i, no_f)
-        left -= work
-        if not finished:
-            return 0.0, False, stage
-        reward, terminated = end_decision(task, med, springs, o, n_sub, dU, h, obs[e], terms[e])
-        if stage == STAGE_DECISION:
-            return reward, terminated, STAGE_DONE
-        stage += 1  # the next history decision
-        if stage - STAGE_HISTORY == h.shape[1]:  # every history entry is written by these decisions
-            o.stop_position = 0.0  # home: where the stop and the cylinder stand once the history is filled
-            o.cylinder_position = 0.0
-            write_obs(task, h, 0.0, 0.0, obs[e])
-            return 0.0, False, STAGE_DONE
-        n_sub, dU = begin_decision(task, med, springs, o, max_du[e], task.start_a0, task.start_a1)
-
-
-@njit(**KERNEL)
-def step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms,
-                  out, terminated, stages, budget, e, no_i, no_f):
-    """Env ``e``'s part of a batch call (``env_call``): ``mode[e]`` is ``MODE_SKIP``, ``MODE_STEP``,
-    ``MODE_RESET`` or ``MODE_CONTINUE`` (of ``stages[e]``); ``stages[e]`` becomes what is left, and the
-    reward and end are written once the step or reset is done (reward 0 for a reset)."""
-    if mode[e] == MODE_SKIP:
-        return
-    a1 = actions[e, 1] if actions.shape[1] > 1 else 0.0
-    reward, end, stage = env_call(fbuf, ibuf, keys, jdepth, media, max_du, task, e, np.int64(mode[e]), stages[e],
-                                  actions[e, 0], a1, phases[e], hist, obs, terms, out, budget, no_i, no_f)
-    stages[e] = stage
-    if stage == STAGE_DONE:
-        rewards[e] = reward
-        terminated[e] = end
-
-
-# The entry points below hand ``step_or_reset`` (and through it ``env_call``) the env
-# index as a plain int64: prange's index is a uint64 and a constant 0 would be a ``Literal[int](0)``, and
-# numba compiles the whole chain below once per argument type.  One type means the single env, the serial
-# and the parallel kernel share every compiled callee.
+                break
+            reward, end = end_decision(t, med, springs, o, stats, n_sub, dU, h, obs[e], terms[e])
+            if stage == STAGE_DECISION:
+                rewards[e] = reward
+                terminated[e] = end
+                stage = STAGE_DONE
+            elif stage + 1 - STAGE_HISTORY == h.shape[1]:  # every history entry is written by these decisions
+                o.stop_position = 0.0  # home: where the stop and the cylinder stand once the history is filled
+                o.cylinder_position = 0.0
+                write_obs(t, h, 0.0, 0.0, obs[e])
+                rewards[e] = 0.0
+                terminated[e] = False
+                stage = STAGE_DONE
+            else:
+                stage += 1  # the next history decision
+                n_sub, dU = begin_decision(t, med, springs, o, stats, max_du[e], t.start_a0, t.start_a1)
+        stages[e] = stage
 
 
 @njit(parallel=True, **KERNEL)
 def batch_step(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms, out,
-               terminated, stages, budget):
-    """All envs in one compiled call, spread over numba's threads (the arguments: ``DragBatch.kernel_args``)."""
-    for i in prange(fbuf.shape[0]):
-        e = np.int64(i)
-        step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task[0], actions, mode, phases, hist, obs, rewards,
-                      terms, out, terminated, stages, budget, e, ibuf[e, 0:0], fbuf[e, 0:0])
-
-
-@njit(**KERNEL)
-def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms,
-                      out, terminated, stages, budget):
-    """All envs in one compiled call on the calling thread (no thread pool)."""
-    for e in range(fbuf.shape[0]):
-        step_or_reset(fbuf, ibuf, keys, jdepth, media, max_du, task[0], actions, mode, phases, hist, obs, rewards,
-                      terms, out, terminated, stages, budget, e, ibuf[e, 0:0], fbuf[e, 0:0])
-
-
-@njit(**KERNEL)
-def single_step(fbuf, ibuf, keys, jdepth, media, max_du, task, a0, a1, hist, obs, terms, out):
-    """Serial step of env 0 (the single environment), in one call whatever its work; returns
-    ``(reward, terminated)``."""
-    e = np.int64(0)
-    reward, end, _ = env_call(fbuf, ibuf, keys, jdepth, media, max_du, task[0], e, np.int64(MODE_STEP), STAGE_DONE,
-                              a0, a1, 0.0, hist, obs, terms, out, np.inf, ibuf[e, 0:0], fbuf[e, 0:0])
-    return reward, end
-
-
-@njit(**KERNEL)
-def single_reset(fbuf, ibuf, keys, jdepth, media, max_du, task, phase, hist, obs, terms, out):
-    """Reset of env 0 (the single environment) at sawtooth phase ``phase``, in one call."""
-    e = np.int64(0)
-    env_call(fbuf, ibuf, keys, jdepth, media, max_du, task[0], e, np.int64(MODE_RESET), STAGE_DONE, 0.0, 0.0, phase,
-             hist, obs, terms, out, np.inf, ibuf[e, 0:0], fbuf[e, 0:0])
+               out_rows, terminated, stages, budget, first, stop):
+    """The same, spread over numba's threads: each env is one call of ``batch_step_serial``."""
+    for i in prange(stop - first):
+        e = first + np.int64(i)  # prange's index is a uint64: the serial kernel is compiled for int64 only
+        batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards,
+                          terms, out, out_rows, terminated, stages, budget, e, e + 1)

@@ -21,3 +21,16 @@ CACHE = CACHE_DIR is not None
 KERNEL = {"cache": CACHE, "_nrt": False}
 INLINE_KERNEL = {"cache": CACHE, "_nrt": False, "inline": "always"}
 ALLOC_KERNEL = {"cache": CACHE}
+
+
+def compiled_function(kernel, args: tuple):
+    """``kernel``'s compiled function for the types of ``args``, compiled (or loaded from the cache) now.
+
+    Calling it skips the dispatcher's resolution of every argument's type on every call, which costs
+    about 0.1 us for each structured array (the task, media and outputs records): a tenth of the
+    single environment's kernel call.  Numba does not check the arguments it is then given, so it
+    must only ever be called with arguments of these types, as the single env's fixed arrays are.
+    """
+    import numba
+
+    return kernel.compile(tuple(numba.typeof(a) for a in args))
