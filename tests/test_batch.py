@@ -168,3 +168,27 @@ def test_the_single_env_kernel_call_survives_copies_and_pickles():
         for (obs, reward), (obs0, reward0) in zip(got, mine):
             np.testing.assert_array_equal(obs, obs0)
             assert reward == reward0
+
+
+@pytest.mark.parametrize("task", ["JamDragStroke-v0", "JamDrag-v0"])
+def test_the_observation_kept_step_by_step_is_the_one_rebuilt_from_the_history(task):
+    """Each decision appends to the history and shifts the observation in place
+    (``observation.push_history``); the result must be what ``write_obs`` rebuilds from the history,
+    bit for bit, including the clipped entries (sensor noise takes the force below 0) and across resets."""
+    from jam_env.engine import observation
+
+    venv = gym.make_vec(task, num_envs=3, sensor_noise=0.2, max_episode_steps=25, parallel=False)
+    venv.reset(seed=2)
+    b = venv.unwrapped._batch
+    task_record = b.task.view(np.recarray)[0]
+    rng = np.random.default_rng(0)
+    clipped = 0
+    for _ in range(60):
+        venv.step(rng.uniform(-1, 1, venv.action_space.shape).astype(np.float32))
+        for e in range(3):
+            rebuilt = np.full_like(b.obs[e], np.nan)
+            observation.write_obs.py_func(task_record, b.hist[e], b.out[e]["stop_position"],
+                                          b.out[e]["cylinder_position"], rebuilt)
+            np.testing.assert_array_equal(b.obs[e], rebuilt)
+            clipped += int(np.count_nonzero(b.hist[e][0] < 0))
+    assert clipped > 0  # the clip was exercised

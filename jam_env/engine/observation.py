@@ -9,7 +9,7 @@ Two kinds of feature:
 The observation is the channels one after another, then the latest features:
 ``obs = [force (L) | mean_force (L) | K (L) | v (L) | stop | cylinder]``.  ``feature_slices``
 gives every feature's slice, so nothing else needs to know an offset.  Adding a feature is
-one row here plus the line that writes its value (``push_history`` or ``write_obs``).
+one row here plus the line that writes its value (``push_history`` or ``write_latest``).
 """
 
 from __future__ import annotations
@@ -109,23 +109,43 @@ def bounded_feature(x, bound):
 
 
 @njit(**INLINE_KERNEL)
-def push_history(hist, channel, value):
-    """Append ``value`` to ``hist[channel]``, dropping the oldest entry."""
+def channel_bounds(task, channel):
+    """``(low, high)`` of a history channel in the observation: ``[0, force ceiling]`` or ``[-1, 1]``."""
+    return (0.0, task.force_ceiling) if FORCE_CHANNELS[channel] else (-1.0, 1.0)
+
+
+@njit(**INLINE_KERNEL)
+def push_history(task, hist, obs, channel, value):
+    """Append ``value`` to ``hist[channel]`` and, clipped to the channel's bounds, to its slice of ``obs``,
+    dropping the oldest entry of each: ``obs`` stays what ``write_obs`` would write, at a fraction of
+    the cost (the shifts are copies, one value is clipped; two loops, which numba vectorises, where one
+    loop over both arrays it does not)."""
+    L = hist.shape[1]
     row = hist[channel]
-    for i in range(row.shape[0] - 1):
+    start = channel * L
+    for i in range(L - 1):
         row[i] = row[i + 1]
-    row[row.shape[0] - 1] = value
+    for i in range(start, start + L - 1):
+        obs[i] = obs[i + 1]
+    row[L - 1] = value
+    lo, hi = channel_bounds(task, channel)
+    obs[start + L - 1] = min(hi, max(lo, value))
+
+
+@njit(**INLINE_KERNEL)
+def write_latest(task, stop_position, cylinder_position, obs):
+    """The latest features at the end of ``obs``."""
+    start = obs.shape[0] - N_LATEST
+    obs[start + Latest.stop] = bounded_feature(stop_position, task.stop_stroke)
+    obs[start + Latest.cylinder] = bounded_feature(cylinder_position, task.workspace)
 
 
 @njit(**INLINE_KERNEL)
 def write_obs(task, hist, stop_position, cylinder_position, obs):
     """``obs`` from the history channels (each clipped to its bounds) and the latest features."""
     L = hist.shape[1]
-    ceiling = task.force_ceiling
     for c in range(hist.shape[0]):
-        lo, hi = (0.0, ceiling) if FORCE_CHANNELS[c] else (-1.0, 1.0)
+        lo, hi = channel_bounds(task, c)
         for i in range(L):
             obs[c * L + i] = min(hi, max(lo, hist[c, i]))
-    start = hist.shape[0] * L
-    obs[start + Latest.stop] = bounded_feature(stop_position, task.stop_stroke)
-    obs[start + Latest.cylinder] = bounded_feature(cylinder_position, task.workspace)
+    write_latest(task, stop_position, cylinder_position, obs)
