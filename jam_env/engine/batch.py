@@ -132,12 +132,11 @@ class DragBatch:
         """
         if self.config.step_work > simulator.WORK_PER_CALL:
             self._run_single(MODE_STEP, np.array([[a0, a1]]), 0.0, self.config.step_work)
-        else:
-            call, step_args, _, actions, _ = self._single()
-            actions[0, 0] = a0
-            actions[0, 1] = a1
-            call(*step_args)
-        return float(self.rewards[0]), bool(self.terminated[0])
+            return float(self.rewards[0]), bool(self.terminated[0])
+        call, step_args, _, actions, _ = self._single_call or self._single()
+        actions[0, 0] = a0
+        actions[0, 1] = a1
+        return call(*step_args)
 
     def reset_single(self, phase: float) -> None:
         """Reset sub-environment 0 (its key and medium set beforehand) at sawtooth phase ``phase``
@@ -145,7 +144,7 @@ class DragBatch:
         if self.config.reset_work > simulator.WORK_PER_CALL:
             self._run_single(MODE_RESET, np.zeros((1, 2)), phase, self.config.reset_work)
             return
-        call, _, reset_args, _, phases = self._single()
+        call, _, reset_args, _, phases = self._single_call or self._single()
         phases[0] = phase
         call(*reset_args)
 

@@ -298,7 +298,8 @@ def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mo
     ``stages[e]`` becomes ``STAGE_DONE`` or the stage a ``MODE_CONTINUE`` call takes up; once a step
     is done, its reward and end are in ``rewards[e]`` and ``terminated[e]`` (0 and False for a reset).
     The budget stops a stage only between two events, so a call split by it computes what one call
-    would, bit for bit.
+    would, bit for bit.  Returns ``(rewards[stop - 1], terminated[stop - 1])``, which spares the single
+    env two reads of numpy scalars (``(0.0, False)`` for an empty range).
     """
     t = task[0]
     for e in range(first, stop):
@@ -359,6 +360,9 @@ def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mo
                 stage += 1  # the next history decision
                 n_sub, dU = begin_decision(t, med, springs, o, stats, max_du[e], t.start_a0, t.start_a1)
         stages[e] = stage
+    if stop > first:
+        return rewards[stop - 1], terminated[stop - 1]
+    return 0.0, False
 
 
 @njit(parallel=True, **KERNEL)
