@@ -271,11 +271,19 @@ def _guard_numba_cache() -> None:
         return
     load, save = Cache.load_overload, Cache.save_overload
 
+    def for_ours(numba_method):
+        """The wrapped method for this package's kernels where they are cached; numba's own for the others."""
+        def wrap(ours):
+            def method(self, *args, **kwargs):
+                if not _ours(self):
+                    return numba_method(self, *args, **kwargs)
+                return None if self._impl.locator.uncached else ours(self, *args, **kwargs)
+            method.jam_env_package_dir = PACKAGE_DIR
+            return method
+        return wrap
+
+    @for_ours(load)
     def load_overload(self, sig, target_context):
-        if not _ours(self):
-            return load(self, sig, target_context)
-        if self._impl.locator.uncached:
-            return None
         try:
             data = load(self, sig, target_context)
         except Exception as err:  # noqa: BLE001 - whatever a damaged file makes pickle or numba raise
@@ -285,11 +293,8 @@ def _guard_numba_cache() -> None:
             _notice_compile(self)
         return data
 
+    @for_ours(save)
     def save_overload(self, sig, data):
-        if not _ours(self):
-            return save(self, sig, data)
-        if self._impl.locator.uncached:
-            return None
         try:
             current = bool(self._cache_file._load_index())
         except Exception as err:  # noqa: BLE001 - damaged since the load (another process, the disk)
@@ -308,8 +313,6 @@ def _guard_numba_cache() -> None:
                        f"({type(err).__name__}: {err}); it is compiled again in the next process.")
         return None
 
-    load_overload.jam_env_package_dir = PACKAGE_DIR
-    save_overload.jam_env_package_dir = PACKAGE_DIR
     Cache.load_overload, Cache.save_overload = load_overload, save_overload
 
 

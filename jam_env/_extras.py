@@ -8,7 +8,9 @@ powerlaw, tqdm) are the ``paper`` extra, on-screen rendering (matplotlib) is
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+from collections.abc import Iterator
 
 #: extra -> the modules it provides (kept in step with ``[project.optional-dependencies]``)
 EXTRAS = {
@@ -40,3 +42,15 @@ def require(extra: str, feature: str, modules: tuple[str, ...] | None = None) ->
     if missing:
         raise MissingExtraError(f"{feature} needs the {extra!r} extra: pip install 'jam_env[{extra}]' "
                                 f"(missing: {', '.join(missing)})", name=missing[0])
+
+
+@contextlib.contextmanager
+def needs_extra(extra: str, feature: str, modules: tuple[str, ...] | None = None) -> Iterator[None]:
+    """The imports in this block need ``extra``: an ``ImportError`` among them becomes a
+    :class:`MissingExtraError` naming it where one of its modules is missing (``require``), and is
+    raised as it is otherwise."""
+    try:
+        yield
+    except ImportError:
+        require(extra, feature, modules)
+        raise

@@ -17,20 +17,24 @@ def _before(key_a, idx_a, key_b, idx_b):
     return key_a < key_b or (key_a == key_b and idx_a < idx_b)
 
 
+@njit(**INLINE_KERNEL)
+def _put(keys, idx, pos, key, index):
+    """Entry ``pos`` becomes ``(key, index)``."""
+    keys[pos] = key
+    idx[pos] = index
+
+
 @njit(**KERNEL)
 def heap_push(keys, idx, size, key, index):
     """Insert ``(key, index)``; returns the new size."""
     pos = size
     while pos > 0:
         parent = (pos - 1) >> 1
-        if _before(key, index, keys[parent], idx[parent]):
-            keys[pos] = keys[parent]
-            idx[pos] = idx[parent]
-            pos = parent
-        else:
+        if not _before(key, index, keys[parent], idx[parent]):
             break
-    keys[pos] = key
-    idx[pos] = index
+        _put(keys, idx, pos, keys[parent], idx[parent])
+        pos = parent
+    _put(keys, idx, pos, key, index)
     return size + 1
 
 
@@ -43,14 +47,11 @@ def _sift_down(keys, idx, size, pos, key, index):
         right = child + 1
         if right < size and _before(keys[right], idx[right], keys[child], idx[child]):
             child = right
-        if _before(keys[child], idx[child], key, index):
-            keys[pos] = keys[child]
-            idx[pos] = idx[child]
-            pos = child
-        else:
+        if not _before(keys[child], idx[child], key, index):
             break
-    keys[pos] = key
-    idx[pos] = index
+        _put(keys, idx, pos, keys[child], idx[child])
+        pos = child
+    _put(keys, idx, pos, key, index)
 
 
 @njit(**KERNEL)

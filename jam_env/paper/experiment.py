@@ -22,22 +22,19 @@ from typing import Any
 
 import numpy as np
 
-from .._extras import require
+from .._extras import needs_extra
 from ..engine import DragParams, Simulator
 
-try:
+with needs_extra("paper", "jam_env.paper.experiment"):
+    from .analysis import powerlaw_fit
     from .analysis.observables import ramp_fits
-    from .analysis.powerlaw_fit import (
-        exponential_xmin,
-        fit_power_law,
-        likelihood_ratio_profile,
-        log_binned_pdf,
-        sizes_from_histogram,
-    )
     from .analysis.spectrum import peak_frequency, power_spectrum, tail_exponent
-except ImportError:
-    require("paper", "jam_env.paper.experiment")  # names the extra if one of its modules is missing
-    raise
+
+
+def claim(key: str, figure: str, what: str, paper: float | str, tol: float, kind: str) -> dict[str, Any]:
+    """One row of a figure's ``claims``: the result ``key``, the paper's figure, what it is, the paper's
+    value, the tolerance and how they compare (``Figure`` says what ``kind`` means)."""
+    return {"key": key, "figure": figure, "what": what, "paper": paper, "tol": tol, "kind": kind}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,16 +115,16 @@ def _task_soft_trace(task: dict[str, Any]) -> dict[str, Any]:
 
 
 def _task_fit(task: dict[str, Any]) -> dict[str, Any]:
-    sizes = sizes_from_histogram(task["hist"])
-    out = fit_power_law(sizes, xmin=task.get("xmin")).as_dict() if task.get("ks", True) else {}
+    sizes = powerlaw_fit.sizes_from_histogram(task["hist"])
+    out = powerlaw_fit.fit_power_law(sizes, xmin=task.get("xmin")).as_dict() if task.get("ks", True) else {}
     if task.get("profile"):
-        out["profile"] = likelihood_ratio_profile(sizes, task["profile"])
+        out["profile"] = powerlaw_fit.likelihood_ratio_profile(sizes, task["profile"])
     if task.get("exp_xmin"):
-        best = exponential_xmin(sizes, task["exp_xmin"])
-        at = fit_power_law(sizes, xmin=best["xmin"])
+        best = powerlaw_fit.exponential_xmin(sizes, task["exp_xmin"])
+        at = powerlaw_fit.fit_power_law(sizes, xmin=best["xmin"])
         out["exp_tail"] = {**best, "R": at.R, "p": at.p, "n_tail": at.n_tail, "tau": at.tau}
     if task.get("pdf"):
-        x, y = log_binned_pdf(sizes)
+        x, y = powerlaw_fit.log_binned_pdf(sizes)
         out["pdf_s"], out["pdf_p"] = x.tolist(), y.tolist()
     return out
 

@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from .._extras import require
+from .._extras import needs_extra
 from .._files import write_atomic
 from ..engine import DragParams
 
-try:
+with needs_extra("paper", "jam_env.paper.reproduce"):
     from .analysis import executors as ex
     from .experiment import FULL, QUICK, Budget, Figure, Findings, run_task
     from .figures import (
@@ -46,9 +46,6 @@ try:
         Sawtooth,
         SoftGrains,
     )
-except ImportError:
-    require("paper", "jam_env.paper.reproduce")  # names the extra if one of its modules is missing
-    raise
 
 __all__ = [
     "CLAIMS", "FIG3A_SETS", "FIGURES", "FULL", "QUICK", "RESULTS", "AvalancheSizes", "Budget", "Figure", "Findings",

@@ -12,9 +12,9 @@ Submodules:
 Needs the ``paper`` extra (scipy, powerlaw, tqdm): ``pip install 'jam_env[paper]'``.
 """
 
-from ..._extras import require
+from ..._extras import needs_extra
 
-try:
+with needs_extra("paper", "jam_env.paper.analysis", ("scipy", "powerlaw", "tqdm")):
     from .executors import DaskExecutor, ProcessExecutor, SerialExecutor, make_executor
     from .observables import (
         Estimate,
@@ -29,9 +29,6 @@ try:
     )
     from .powerlaw_fit import PowerLawFit, fit_power_law, likelihood_ratio_profile, log_binned_pdf
     from .spectrum import peak_frequency, power_spectrum, tail_exponent
-except ImportError:
-    require("paper", "jam_env.paper.analysis", ("scipy", "powerlaw", "tqdm"))  # names the missing extra
-    raise
 
 __all__ = [
     "DaskExecutor", "Estimate", "PowerLawFit", "ProcessExecutor", "SerialExecutor", "drop_times",

@@ -12,9 +12,9 @@ Each defines one ``jam_env.paper.experiment.Figure`` with the claims it checks;
 ``FIGURES`` is the order in which ``jam_env.paper.reproduce`` analyses and saves them.
 """
 
-from ..._extras import require
+from ..._extras import needs_extra
 
-try:
+with needs_extra("paper", "jam_env.paper.figures"):
     from ..experiment import Figure
     from .fig2abc_sawtooth import Sawtooth
     from .fig2d_mean_force import MeanForce
@@ -23,9 +23,6 @@ try:
     from .fig3a_avalanche_sizes import FIG3A_SETS, AvalancheSizes
     from .fig3b_soft_grains import SoftGrains
     from .tau_vs_load_step import LoadStep
-except ImportError:
-    require("paper", "jam_env.paper.figures")  # names the extra if one of its modules is missing
-    raise
 
 #: The figures of a reproduction, in the order they are analysed and saved (a later one may read
 #: what an earlier one found: the period reads the mean-force sweep, the load step the Fig. 3a fit).

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ..analysis.observables import Estimate, mean_estimate
-from ..experiment import Figure, paper_params
+from ..experiment import Figure, claim, paper_params
 
 
 class Sawtooth(Figure):
@@ -16,10 +16,8 @@ class Sawtooth(Figure):
     name = "2abc"
     png = "fig2abc_sawtooth.png"
     claims = (
-        {"key": "sawtooth_ramp_r2", "figure": "2a-c", "what": "ramp linearity r^2 (worst scene)",
-         "paper": 1.0, "tol": 0.01, "kind": "min"},
-        {"key": "loading_slope_over_K", "figure": "text", "what": "(1/v) dF/dt / K on the ramps",
-         "paper": 1.0, "tol": 0.05, "kind": "abs"},
+        claim("sawtooth_ramp_r2", "2a-c", "ramp linearity r^2 (worst scene)", paper=1.0, tol=0.01, kind="min"),
+        claim("loading_slope_over_K", "text", "(1/v) dF/dt / K on the ramps", paper=1.0, tol=0.05, kind="abs"),
     )
     scenes = {"2a": {"d": 2}, "2b": {}, "2c": {"H": 500}}
     labels = {"2a": "(a) d=2, H=1000", "2b": "(b) d=1, H=1000", "2c": "(c) d=1, H=500"}

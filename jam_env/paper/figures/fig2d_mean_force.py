@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..analysis.observables import loglog_slope, mean_estimate
-from ..experiment import Figure, Findings, depth_span, paper_params
+from ..experiment import Figure, Findings, claim, depth_span, paper_params
 
 
 class MeanForce(Figure):
@@ -20,8 +20,7 @@ class MeanForce(Figure):
     name = "2d"
     png = "fig2d_mean_force.png"
     claims = (
-        {"key": "mean_force_slope", "figure": "2d", "what": "slope of log(F/d) vs log H",
-         "paper": 2.0, "tol": 0.03, "kind": "abs"},
+        claim("mean_force_slope", "2d", "slope of log(F/d) vs log H", paper=2.0, tol=0.03, kind="abs"),
     )
     d_values = (1, 5)
     K_values = (1.0, 5.0)

@@ -12,7 +12,7 @@ import numpy as np
 
 from ...engine import DragParams
 from ..analysis.observables import loglog_slope, mean_estimate
-from ..experiment import Figure, Findings, depth_span, inset
+from ..experiment import Figure, Findings, claim, depth_span, inset
 from .fig2d_mean_force import MeanForce
 
 
@@ -21,8 +21,7 @@ class Period(Figure):
 
     name = "2e_inset"
     claims = (
-        {"key": "period_slope", "figure": "2e inset", "what": "slope of log(TK/d) vs log H",
-         "paper": 1.98, "tol": 0.03, "kind": "abs"},
+        claim("period_slope", "2e inset", "slope of log(TK/d) vs log H", paper=1.98, tol=0.03, kind="abs"),
     )
 
     def analyse(self, found):

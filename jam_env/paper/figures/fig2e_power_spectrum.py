@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..analysis.observables import mean_estimate
-from ..experiment import Figure, paper_params
+from ..experiment import Figure, claim, paper_params
 from .fig2e_inset_period import Period
 
 
@@ -16,10 +16,8 @@ class PowerSpectrum(Figure):
     name = "2e"
     png = "fig2e_power_spectrum.png"
     claims = (
-        {"key": "psd_tail_exponent", "figure": "2e", "what": "PSD tail exponent",
-         "paper": -2.0, "tol": 0.15, "kind": "abs"},
-        {"key": "psd_peak_times_period", "figure": "2e", "what": "largest PSD peak x T",
-         "paper": 1.0, "tol": 0.05, "kind": "abs"},
+        claim("psd_tail_exponent", "2e", "PSD tail exponent", paper=-2.0, tol=0.15, kind="abs"),
+        claim("psd_peak_times_period", "2e", "largest PSD peak x T", paper=1.0, tol=0.05, kind="abs"),
     )
 
     def tasks(self, budget):

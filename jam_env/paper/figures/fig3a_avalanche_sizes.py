@@ -7,7 +7,7 @@ import numpy as np
 
 from ...engine import DragParams
 from ..analysis.observables import nucleation_depth_histogram
-from ..experiment import Figure, inset, merge_hist, paper_params
+from ..experiment import Figure, claim, inset, merge_hist, paper_params
 
 #: Fig. 3a parameter sets: the paper's base scene and one change at a time.
 FIG3A_SETS: dict[str, dict[str, float]] = {
@@ -26,10 +26,9 @@ class AvalancheSizes(Figure):
     name = "3a"
     png = "fig3a_avalanche_sizes.png"
     claims = (
-        *({"key": f"tau[{name}]", "figure": "3a", "what": f"tau, {name}", "paper": 2.4, "tol": 0.1,
-           "kind": "abs"} for name in FIG3A_SETS),
-        {"key": "critical_nucleation_depth_histogram", "figure": "3a inset",
-         "what": "mean depth (j-1/2)/H of critical nucleation", "paper": 0.5, "tol": 3.0, "kind": "above"},
+        *(claim(f"tau[{name}]", "3a", f"tau, {name}", paper=2.4, tol=0.1, kind="abs") for name in FIG3A_SETS),
+        claim("critical_nucleation_depth_histogram", "3a inset", "mean depth (j-1/2)/H of critical nucleation",
+              paper=0.5, tol=3.0, kind="above"),
     )
 
     def tasks(self, budget):

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from ..experiment import Figure, inset, merge_hist, paper_params
+from ..experiment import Figure, claim, inset, merge_hist, paper_params
 
 
 class SoftGrains(Figure):
@@ -12,10 +12,10 @@ class SoftGrains(Figure):
     name = "3b"
     png = "fig3b_soft_grains.png"
     claims = (
-        {"key": "soft_loglik_ratio_powerlaw_vs_exponential", "figure": "3b",
-         "what": "soft grains: R (PL vs exp), KS xmin", "paper": "R<0", "tol": 0.01, "kind": "negative"},
-        {"key": "soft_loglik_ratio_exponential_tail", "figure": "3b",
-         "what": "soft grains: R, exponential's KS xmin", "paper": "R<0", "tol": 0.01, "kind": "negative"},
+        claim("soft_loglik_ratio_powerlaw_vs_exponential", "3b", "soft grains: R (PL vs exp), KS xmin",
+              paper="R<0", tol=0.01, kind="negative"),
+        claim("soft_loglik_ratio_exponential_tail", "3b", "soft grains: R, exponential's KS xmin",
+              paper="R<0", tol=0.01, kind="negative"),
     )
 
     def tasks(self, budget):
