@@ -7,6 +7,7 @@ import dataclasses
 import functools
 import inspect
 import math
+import re
 import warnings
 
 import gymnasium as gym
@@ -23,7 +24,7 @@ TASK_BAD: dict[str, list] = {
     "control": [3, None, "stiff", ["stiffness"]],
     "scene": [1, None, "paper", ("default",)],
     "params": ["H=5", 3, [("H", 5)]],
-    "decision_time": [None, "2", True, 0.0, -1.0, math.nan, math.inf, 1e13],
+    "decision_time": [None, "2", True, 0.0, -1.0, math.nan, math.inf, 1e13, 5e-324],
     "history_length": [None, 2.0, True, "16", 0, -3, 4097],
     "K_range": [None, 5.0, (1.0,), (1.0, 2.0, 3.0), ("1", 2.0), (True, 2.0), (0.0, 1.0), (5.0, 1.0),
                 (1.0, math.inf)],
@@ -69,6 +70,11 @@ ENV_BAD: dict[str, list] = {"render_mode": ["rgb", "HUMAN", 1, ["ansi"]],
                              "info_keys": ["force", 1, ["force", "nope"], ["K", "K"]]}
 
 
+def names(message: str, name: str) -> bool:
+    """Whether ``message`` names ``name`` as a whole token (``d`` must not match inside ``medium``)."""
+    return re.search(rf"(?<![A-Za-z0-9_]){re.escape(name)}(?![A-Za-z0-9_])", message) is not None
+
+
 def refused(build, name: str) -> str:
     """The message of the ``InvalidArgumentError`` that ``build()`` raises; it must name ``name``."""
     with warnings.catch_warnings():
@@ -77,7 +83,7 @@ def refused(build, name: str) -> str:
             build()
         except InvalidArgumentError as err:
             assert isinstance(err, ValueError) and isinstance(err, TypeError)
-            assert name in str(err), (name, str(err))
+            assert names(str(err), name), (name, str(err))
             return str(err)
         except Exception as err:  # noqa: BLE001  (the contract is broken: say how)
             pytest.fail(f"{name}: {type(err).__name__} instead of InvalidArgumentError: {err}")
@@ -174,3 +180,10 @@ def test_the_sb3_adapter_refuses_bad_arguments_by_name():
     refused(lambda: adapter.seed(-3), "seed")
     adapter.set_options({"medium": {"k0": 1.0}})
     refused(adapter.reset, "reset options")
+
+
+def test_a_name_is_matched_as_a_token_not_as_a_letter_inside_a_word():
+    assert names("params['d'] must be an integer >= 1; got 0", "d")
+    assert names("d*H = 1e+08 springs is more than ...", "d*H")
+    assert not names("the medium is not allowed", "d")
+    assert not names("burn_in must be >= 0", "burn")

@@ -463,6 +463,11 @@ def check_derived_scales(config: TaskConfig, params: DragParams) -> None:
     check_scale("K_range[1]/K_range[0]", K_hi / K_lo, f"K_range={config.K_range!r}", low=1.0, high=MAX_RATIO)
     check_scale("the progress term v/v_ref (v_ref: the scene's v, or 1 if 0)", v_hi / config.v_ref,
                 f"v_range={config.v_range!r}, v={p.v!r}", low=0.0, high=MAX_RATIO)
+    # The reward's units of length and of work (its progress and work terms divide by them).
+    timing = f"decision_time={config.decision_time!r}, v={p.v!r}"
+    ell = check_scale("the reward's unit of length ell = v_ref*decision_time (v_ref: the scene's v, or 1 if 0)",
+                      config.unit_length, timing)
+    check_scale("the reward's unit of work force_unit*ell", unit * ell, f"{timing}, {names}")
     # A sub-step compresses at most du: springs hold at most W + du, the slip is at most k_t*(W+du)/K.
     max_du = config.max_compression_for(p)
     du = min(max_du, loading_per_decision(config, p, K_hi, v_hi))
