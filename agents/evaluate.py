@@ -393,14 +393,20 @@ def plot_traces(results: dict[str, Any], path: str | Path, *, window: int = 200)
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__.split("\n\n")[0])
     parser.add_argument("--model", default=None, help="training output DIR (model.zip, vecnormalize.pkl)")
+    parser.add_argument("--task", default=None, choices=sorted(jam_env.TASK_IDS),
+                        help="registered task to evaluate on without --model (default JamDrag-v0); a model is "
+                             "evaluated on the task it was trained on")
     parser.add_argument("--control", default=None, choices=jam_env.CONTROLS,
                         help="default: the model's training control, else stiffness")
     parser.add_argument("--episodes", type=int, default=32, help="held-out episodes per controller")
     parser.add_argument("--seed", type=int, default=EVAL_SEED, help="first held-out seed")
     parser.add_argument("--baselines", default=None, help="JSON from `agents.baselines --json` (else tuned here)")
     parser.add_argument("--tune-episodes", type=int, default=8, help="training-seed episodes per baseline candidate")
-    parser.add_argument("--oracle-horizon", type=int, default=2, help="planner horizon in decisions (0: no oracle)")
-    parser.add_argument("--oracle-levels", type=int, default=3, help="planner action levels per axis")
+    parser.add_argument("--oracle-horizon", type=int, default=None,
+                        help="planner horizon in decisions (0: no oracle; default: 10 with a medium prior, else 2, "
+                             "as the main job plans)")
+    parser.add_argument("--oracle-levels", type=int, default=3,
+                        help="planner action levels per axis (about each episode's K* with a medium prior)")
     parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--json", default=None, help="write the numbers here")
     parser.add_argument("--md", default=None, help="write the Markdown table here")
@@ -410,15 +416,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--episodes must be at least 1; got {args.episodes}")
     if args.tune_episodes < 1:
         parser.error(f"--tune-episodes must be at least 1; got {args.tune_episodes}")
-    if args.oracle_horizon < 0 or not 1 <= args.oracle_levels <= 64:
+    if args.oracle_horizon is not None and args.oracle_horizon < 0 or not 1 <= args.oracle_levels <= 64:
         parser.error("--oracle-horizon must be >= 0 and --oracle-levels in [1, 64]")
     for flag in ("json", "md", "png"):
         target = getattr(args, flag)
         if target is not None and (Path(target).is_dir() or not Path(target).resolve().parent.is_dir()):
             parser.error(f"--{flag} {target!r}: must be a file path in an existing directory")
-    env_kwargs = parse_env_overrides(args.env_kwarg)
+    if args.task is not None and args.model is not None:
+        parser.error("--task: a model is evaluated on the task it was trained on (change a setting with --env-kwarg)")
+    overrides = parse_env_overrides(args.env_kwarg)
+    env_kwargs = {**jam_env.TASK_IDS[args.task or "JamDrag-v0"], **overrides}
     control = args.control
     if args.model is not None:
+        env_kwargs = overrides
         info = Path(args.model) / "training.json"
         if info.exists():
             try:
@@ -435,12 +445,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             controller_from_dict(baselines["constant"]), controller_from_dict(baselines["rule"])
         except (OSError, ValueError, KeyError, TypeError) as err:
             parser.error(f"--baselines {args.baselines!r} is not a baselines file: {err}")
-    oracle = None
-    if args.oracle_horizon > 0:
-        oracle = {"horizon": args.oracle_horizon, "levels": np.linspace(-1, 1, args.oracle_levels).tolist()}
     try:
+        # The planner the main job and the study use (oracle_settings), so that the numbers compare.
+        oracle, oracle_episodes = oracle_settings({**env_kwargs, "control": control}, args.oracle_horizon,
+                                                  args.episodes, args.oracle_levels)
         results = evaluate(model_dir=args.model, control=control, env_kwargs=env_kwargs, n_episodes=args.episodes,
-                           seed=args.seed, baselines=baselines, tune_episodes=args.tune_episodes, oracle=oracle)
+                           seed=args.seed, baselines=baselines, tune_episodes=args.tune_episodes, oracle=oracle,
+                           oracle_episodes=oracle_episodes)
     except ValueError as err:  # ModelError, bad env keyword arguments, bad planner settings
         print(f"python -m agents.evaluate: error: {err}", file=sys.stderr)
         return 2

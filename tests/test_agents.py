@@ -355,3 +355,29 @@ def test_the_study_reports_the_progress_of_its_trainings(tmp_path, monkeypatch):
     assert [line for line in lines if line.startswith("   seed ")] == ["   seed 0: 2 s (1 steps/s)",
                                                                        "   seed 1: 2 s (1 steps/s)"]
     assert study._steps_done(tmp_path / "no such seed") == 0
+
+
+def test_the_evaluate_cli_plans_as_the_main_job_does(monkeypatch, capsys):
+    """``python -m agents.evaluate`` evaluates ``JamDrag-v0`` unless told another ``--task`` and takes its
+    planner from ``oracle_settings`` (about each episode's K*, horizon 10, one episode per held-out medium
+    on the hidden-medium task), so its oracle is the main job's; ``--oracle-horizon 0`` leaves it out."""
+    import agents.evaluate as ev
+
+    seen = []
+
+    def fake_evaluate(**kwargs):
+        seen.append((kwargs["oracle"], kwargs["oracle_episodes"]))
+        raise ValueError("stop here")
+
+    monkeypatch.setattr(ev, "evaluate", fake_evaluate)
+    assert ev.main(["--episodes", "40"]) == 2
+    assert ev.main(["--episodes", "40", "--oracle-horizon", "4", "--oracle-levels", "5"]) == 2
+    assert ev.main(["--episodes", "40", "--oracle-horizon", "0"]) == 2
+    assert "stop here" in capsys.readouterr().err
+    assert ev.main(["--episodes", "40", "--task", "JamDragStroke-v0"]) == 2
+    kwargs = {**jam_env.TASK_IDS["JamDrag-v0"], "control": "stiffness"}  # the default task, as gym.make's
+    assert seen == [ev.oracle_settings(kwargs, None, 40), ev.oracle_settings(kwargs, 4, 40, 5), (None, None),
+                    ev.oracle_settings({"control": "stiffness"}, None, 40)]
+    assert seen[0][0]["horizon"] == 10 and max(seen[0][0]["levels"]) == pytest.approx(0.1)
+    assert seen[0][1] == ev.EVAL_MEDIA
+    assert seen[3][0]["horizon"] == 2 and seen[3][1] is None  # the fixed scene: over the action range
