@@ -72,18 +72,28 @@ print(json.dumps({
 """
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def wheel(tmp_path_factory) -> Path:
-    """Build the wheel from a copy of the checkout (nothing is written into the checkout)."""
-    tmp = tmp_path_factory.mktemp("wheel")
-    src = tmp / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "runs", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache", ".ruff_cache"))
-    out = tmp / "dist"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--wheel-dir", str(out), str(src)],
-                   check=True, timeout=300)
-    (path,) = out.glob("jam_env-*.whl")
-    return path
+    """Build the wheel from a copy of the checkout (nothing is written into the checkout), once for all
+    the test processes of a run: under pytest-xdist the workers share the first one's build."""
+    from filelock import FileLock  # the dev extra
+
+    shared = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = shared.parent  # the run's directory, above each worker's own
+    tmp = shared / "jam-env-wheel"
+    with FileLock(str(tmp) + ".lock"):
+        built = sorted((tmp / "dist").glob("jam_env-*.whl"))
+        if built:
+            return built[0]
+        src = tmp / "src"
+        shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+            ".git", ".venv", "runs", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache", ".ruff_cache"))
+        out = tmp / "dist"
+        subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--wheel-dir", str(out),
+                        str(src)], check=True, timeout=300)
+        (path,) = out.glob("jam_env-*.whl")
+        return path
 
 
 def clean_env(tmp: Path) -> dict[str, str]:

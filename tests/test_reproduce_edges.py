@@ -24,6 +24,7 @@ from jam_env._files import write_atomic
 from jam_env.paper.reproduce import _made_dirs_removed_on_failure
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.usefixtures("warm_kernel_cache")  # the children compile nothing
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
 # A job started in the background of a non-interactive shell inherits SIGINT as ignored, and Python
 # then installs no KeyboardInterrupt handler: restore it, as a terminal would have it.

@@ -205,8 +205,9 @@ _LONG_CALLS = {
     "reset with a long burn-in": ("env = JamDragEnv(burn_in=1e6)", "env.reset(seed=0)"),
     # a reset of 4096 sub-environments, each with a burn-in of 290 windows (9.5e8 altogether)
     "vector reset": ("env = JamDragVectorEnv(4096, parallel=False, burn_in=290.0)", "env.reset(seed=0)"),
-    # construction of 65536 sub-environments (Python: their random streams)
-    "vector construction": ("env = None", "env = JamDragVectorEnv(65536, parallel=False)"),
+    # construction of 131072 sub-environments (Python: their random streams; 3.6 s idle, where 65536 took
+    # 1.7 s and could end before a signal sent 1 s after "ready" on a loaded machine)
+    "vector construction": ("env = None", "env = JamDragVectorEnv(131072, parallel=False)"),
     # a step of 24 sub-environments whose decisions at K = 100 are each 3.9e7 resets' worth (9.3e8)
     "vector step": ("env = JamDragVectorEnv(24, parallel=False, decision_time=5e5, history_length=1, "
                     "start_action=-1.0, stop_stroke=None); env.reset(seed=0)", "env.step(np.ones((24, 1)))"),
@@ -236,6 +237,7 @@ _LONG_CALL_SCRIPT = textwrap.dedent("""
 SIGINT_BOUND = 10.0
 
 
+@pytest.mark.usefixtures("warm_kernel_cache")
 @pytest.mark.parametrize("case", sorted(_LONG_CALLS))
 def test_sigint_lands_within_every_long_call_and_leaves_a_state_that_loads(case, tmp_path):
     import pickle
