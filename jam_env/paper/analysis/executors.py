@@ -176,8 +176,12 @@ class DaskExecutor:
             raise ImportError("the Dask executor needs the optional extra: pip install 'jam_env[dask]'") from err
         self._own = None
         if client is None:
+            # Its workers' and scheduler's own logs below CRITICAL stay quiet: a task's error reaches the
+            # caller through its future, and an interrupted map's close would otherwise print the
+            # cancelled tasks' warnings and, racing the scheduler's exit, a heartbeat traceback.
             self._own = distributed.LocalCluster(n_workers=workers or os.cpu_count() or 1,
-                                                 threads_per_worker=1, dashboard_address=None)
+                                                 threads_per_worker=1, dashboard_address=None,
+                                                 silence_logs=logging.CRITICAL)
             client = distributed.Client(self._own)
         elif isinstance(client, str):
             client = distributed.Client(client)
