@@ -173,22 +173,26 @@ def test_the_single_env_kernel_call_survives_copies_and_pickles():
 @pytest.mark.parametrize("task", ["JamDragStroke-v0", "JamDrag-v0"])
 def test_the_observation_kept_step_by_step_is_the_one_rebuilt_from_the_history(task):
     """Each decision appends to the history and shifts the observation in place
-    (``observation.push_history``); the result must be what ``write_obs`` rebuilds from the history,
-    bit for bit, including the clipped entries (sensor noise takes the force below 0) and across resets."""
+    (``observation.push_history``); the result must be the history clipped to the observation space's
+    bounds plus the latest features, recomputed here with numpy, bit for bit, including the clipped entries
+    (sensor noise takes the force below 0) and across resets."""
     from jam_env.engine import observation
 
     venv = gym.make_vec(task, num_envs=3, sensor_noise=0.2, max_episode_steps=25, parallel=False)
     venv.reset(seed=2)
     b = venv.unwrapped._batch
-    task_record = b.task.view(np.recarray)[0]
+    config = venv.unwrapped.config
+    low, high = (np.array(x) for x in observation.feature_bounds(config.history_length, config.max_normalised_force))
+    n_hist = observation.N_CHANNELS * config.history_length
     rng = np.random.default_rng(0)
     clipped = 0
     for _ in range(60):
         venv.step(rng.uniform(-1, 1, venv.action_space.shape).astype(np.float32))
         for e in range(3):
-            rebuilt = np.full_like(b.obs[e], np.nan)
-            observation.write_obs.py_func(task_record, b.hist[e], b.out[e]["stop_position"],
-                                          b.out[e]["cylinder_position"], rebuilt)
-            np.testing.assert_array_equal(b.obs[e], rebuilt)
+            history = np.clip(b.hist[e].ravel(), low[:n_hist], high[:n_hist])
+            latest = [observation.bounded_feature.py_func(b.out[e][position], np.inf if bound is None else bound)
+                      for position, bound in (("stop_position", config.stop_stroke),
+                                              ("cylinder_position", config.workspace))]
+            np.testing.assert_array_equal(b.obs[e], np.concatenate([history, latest]).astype(np.float32))
             clipped += int(np.count_nonzero(b.hist[e][0] < 0))
     assert clipped > 0  # the clip was exercised

@@ -59,7 +59,7 @@ from .kernels_common import (
     STATS_LEN,
     loading_compression,
 )
-from .observation import Channel, linear_feature, log_feature, normalised_force, push_history, write_latest, write_obs
+from .observation import Channel, linear_feature, log_feature, normalised_force, push_history, write_latest
 from .reward import N_TERMS, reward_terms
 from .rng import normal_pair
 from .rows import env_rows
@@ -352,7 +352,7 @@ def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mo
             elif stage + 1 - STAGE_HISTORY == h.shape[1]:  # every history entry is written by these decisions
                 o.stop_position = 0.0  # home: where the stop and the cylinder stand once the history is filled
                 o.cylinder_position = 0.0
-                write_obs(t, h, 0.0, 0.0, obs[e])
+                write_latest(t, 0.0, 0.0, obs[e])  # the history's part: written by these decisions' pushes
                 rewards[e] = 0.0
                 terminated[e] = False
                 stage = STAGE_DONE

@@ -117,9 +117,9 @@ def channel_bounds(task, channel):
 @njit(**INLINE_KERNEL)
 def push_history(task, hist, obs, channel, value):
     """Append ``value`` to ``hist[channel]`` and, clipped to the channel's bounds, to its slice of ``obs``,
-    dropping the oldest entry of each: ``obs`` stays what ``write_obs`` would write, at a fraction of
-    the cost (the shifts are copies, one value is clipped; two loops, which numba vectorises, where one
-    loop over both arrays it does not)."""
+    dropping the oldest entry of each: ``obs`` stays the history clipped to ``feature_bounds``, at the cost of
+    two copies and one clip (two loops, which numba vectorises, where one loop over both arrays it does
+    not).  A reset's ``history_length`` decisions write every entry."""
     L = hist.shape[1]
     row = hist[channel]
     start = channel * L
@@ -138,14 +138,3 @@ def write_latest(task, stop_position, cylinder_position, obs):
     start = obs.shape[0] - N_LATEST
     obs[start + Latest.stop] = bounded_feature(stop_position, task.stop_stroke)
     obs[start + Latest.cylinder] = bounded_feature(cylinder_position, task.workspace)
-
-
-@njit(**INLINE_KERNEL)
-def write_obs(task, hist, stop_position, cylinder_position, obs):
-    """``obs`` from the history channels (each clipped to its bounds) and the latest features."""
-    L = hist.shape[1]
-    for c in range(hist.shape[0]):
-        lo, hi = channel_bounds(task, c)
-        for i in range(L):
-            obs[c * L + i] = min(hi, max(lo, hist[c, i]))
-    write_latest(task, stop_position, cylinder_position, obs)
