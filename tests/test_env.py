@@ -242,12 +242,13 @@ def test_terminate_on_spanning_option():
     assert not any(env.step(np.array([1.0], dtype=np.float32))[2] for _ in range(100))
 
 
-def test_vector_env_serial_and_parallel_kernels_agree():
+@pytest.mark.parametrize("num_envs", [1, 4, 5])  # fewer envs than threads, even and uneven shares per thread
+def test_vector_env_serial_and_parallel_kernels_agree(num_envs):
     rng = np.random.default_rng(5)
-    actions = rng.uniform(-1, 1, (30, 4, 1))
+    actions = rng.uniform(-1, 1, (30, num_envs, 1))
     runs = []
     for parallel in (True, False):
-        venv = jam_env.JamDragVectorEnv(4, max_episode_steps=12, parallel=parallel, **SHORT)
+        venv = jam_env.JamDragVectorEnv(num_envs, max_episode_steps=12, parallel=parallel, **SHORT)
         obs, _ = venv.reset(seed=3)
         trace = [obs]
         for a in actions:

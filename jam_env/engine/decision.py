@@ -44,7 +44,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 from . import fast
 from .jit import INLINE_KERNEL, KERNEL
@@ -368,8 +368,13 @@ def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mo
 @njit(parallel=True, **KERNEL)
 def batch_step(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms, out,
                out_rows, terminated, stages, budget, first, stop):
-    """The same, spread over numba's threads: each env is one call of ``batch_step_serial``."""
-    for i in prange(stop - first):
-        e = first + np.int64(i)  # prange's index is a uint64: the serial kernel is compiled for int64 only
+    """The same, spread over numba's threads: each thread runs ``batch_step_serial`` on one contiguous
+    share of the envs (the split numba's static schedule gives a loop over the envs, with one call per
+    thread instead of one per env)."""
+    n = stop - first
+    shares = min(n, get_num_threads())
+    for i in prange(shares):
+        s = np.int64(i)  # prange's index is a uint64: the serial kernel is compiled for int64 only
         batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards,
-                          terms, out, out_rows, terminated, stages, budget, e, e + 1)
+                          terms, out, out_rows, terminated, stages, budget, first + n * s // shares,
+                          first + n * (s + 1) // shares)
