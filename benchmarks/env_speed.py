@@ -23,6 +23,7 @@ a fresh env whose first steps (and the default's first kernel trial) are not
 timed; the default's later re-checks are.
 
     python benchmarks/env_speed.py [--steps 20000] [--num-envs 256] [--contention]
+    python benchmarks/env_speed.py --task JamDragStroke-v0 --history-length 4 --contention  # vs 0.2.0
 """
 
 from __future__ import annotations
@@ -40,8 +41,8 @@ import jam_env
 KERNELS = (("default (auto)", "auto"), ("serial", False), ("parallel=True", True))
 
 
-def single_rate(env_id, n_steps, policy):
-    env = gym.make(env_id)
+def single_rate(env_id, n_steps, policy, **env_kwargs):
+    env = gym.make(env_id, **env_kwargs)
     env.reset(seed=0)
     actions = policy(env, n_steps)
     start = time.perf_counter()
@@ -190,6 +191,9 @@ def main(argv=None):
     parser.add_argument("--task", default="JamDrag-v0", choices=sorted(jam_env.TASK_IDS),
                         help="registered task whose single and native vector env are timed (JamDragStroke-v0 is the "
                              "previous default, for comparisons with earlier releases)")
+    parser.add_argument("--history-length", type=int, default=None,
+                        help="decisions of history in the observation instead of the task's (16): 4 gives an "
+                             "observation of 18 values, about the previous release's 20, for comparisons with it")
     parser.add_argument("--contention", action="store_true",
                         help="also compare the vector env's kernels idle and beside a busy process")
     parser.add_argument("--repeats", type=int, default=3, help="vector runs per kernel (the median is kept)")
@@ -197,16 +201,19 @@ def main(argv=None):
     parser.add_argument("--busy-seconds", type=float, default=90.0,
                         help="how long the busy process spins (it is stopped when the measurement ends)")
     args = parser.parse_args(argv)
-    task, kwargs = args.task, jam_env.TASK_IDS[args.task]
+    task = args.task
+    overrides = {} if args.history_length is None else {"history_length": args.history_length}
+    kwargs = {**jam_env.TASK_IDS[task], **overrides}
     for parallel in (True, False):  # compile the kernels before timing
         jam_env.JamDragVectorEnv(2, parallel=parallel, **kwargs).reset(seed=0)
-    single_rate(task, 100, neutral)
-    print(f"{load()}; numba threading layer: {threading_layer()}")
+    single_rate(task, 100, neutral, **overrides)
+    obs_dim = jam_env.JamDragEnv(**kwargs).observation_space.shape[0]
+    print(f"{load()}; numba threading layer: {threading_layer()}; {task}: {obs_dim} observation values")
 
     print(f"\nsingle env ({args.steps} steps), steps/s:")
     for name, policy in POLICIES:
         cart = single_rate("CartPole-v1", args.steps, policy)
-        jam = single_rate(task, args.steps, policy)
+        jam = single_rate(task, args.steps, policy, **overrides)
         print(f"  {name:<15} {task} {jam:>10,.0f}   CartPole-v1 {cart:>10,.0f}   ratio {jam / cart:5.2f}")
 
     n = args.num_envs
@@ -214,7 +221,7 @@ def main(argv=None):
     for name, policy in POLICIES:
         native = vector_rate(jam_env.JamDragVectorEnv(n, max_episode_steps=jam_env.MAX_EPISODE_STEPS, **kwargs),
                              args.vector_steps, policy, warmup=20)
-        sync_env = gym.vector.SyncVectorEnv([lambda: gym.make(task) for _ in range(n)])
+        sync_env = gym.vector.SyncVectorEnv([lambda: gym.make(task, **overrides) for _ in range(n)])
         sync = vector_rate(sync_env, max(args.vector_steps // 10, 10), policy)
         print(f"  {name:<15} native {native:>12,.0f}   SyncVectorEnv {sync:>10,.0f}   ratio {native / sync:6.1f}")
     if args.contention:
