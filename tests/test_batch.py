@@ -172,8 +172,8 @@ def test_the_single_env_kernel_call_survives_copies_and_pickles():
 
 @pytest.mark.parametrize("task", ["JamDragStroke-v0", "JamDrag-v0"])
 def test_the_observation_kept_step_by_step_is_the_one_rebuilt_from_the_history(task):
-    """Each decision appends to the history and shifts the observation in place
-    (``observation.push_history``); the result must be the history clipped to the observation space's
+    """Each decision appends to the history and shifts the observation in place, every channel in one
+    pass (``observation.push_history``); the result must be the history clipped to the observation space's
     bounds plus the latest features, recomputed here with numpy, bit for bit, including the clipped entries
     (sensor noise takes the force below 0) and across resets."""
     from jam_env.engine import observation
@@ -196,3 +196,35 @@ def test_the_observation_kept_step_by_step_is_the_one_rebuilt_from_the_history(t
             np.testing.assert_array_equal(b.obs[e], np.concatenate([history, latest]).astype(np.float32))
             clipped += int(np.count_nonzero(b.hist[e][0] < 0))
     assert clipped > 0  # the clip was exercised
+
+
+@pytest.mark.parametrize("task", ["JamDragStroke-v0", "JamDrag-v0"])
+def test_each_history_channel_gets_its_own_feature_of_the_decision(task):
+    """The newest entry of every history channel is that channel's feature of the last decision,
+    recomputed from the decision's outputs by name (a noise-free sensor), and the older entries moved
+    up by one: a channel given another's value, or a shift across channels, fails here."""
+    from jam_env.engine import observation
+
+    venv = gym.make_vec(task, num_envs=2, sensor_noise=0.0, max_episode_steps=25, parallel=False)
+    venv.reset(seed=4)
+    b, config = venv.unwrapped._batch, venv.unwrapped.config
+    rng = np.random.default_rng(1)
+    shifted = 0
+    for _ in range(30):
+        before, resetting = b.hist.copy(), venv.unwrapped._autoreset.copy()
+        venv.step(rng.uniform(-1, 1, venv.action_space.shape).astype(np.float32))
+        for e in range(2):
+            o = b.out[e]
+            feature = {
+                "force": observation.normalised_force.py_func(o["force"], config.force_offset, config.force_unit),
+                "mean_force": observation.normalised_force.py_func(o["mean_force"], config.force_offset,
+                                                                   config.force_unit),
+                "K": observation.log_feature.py_func(o["K"], *config.K_range),
+                "v": observation.linear_feature.py_func(o["v"], *config.v_range),
+            }
+            for c, channel in enumerate(observation.HISTORY_CHANNELS):
+                assert b.hist[e, c, -1] == feature[channel.name], channel.name
+            if not resetting[e]:
+                np.testing.assert_array_equal(b.hist[e, :, :-1], before[e, :, 1:])
+                shifted += 1
+    assert shifted > 30 and set(feature) == {c.name for c in observation.HISTORY_CHANNELS}

@@ -59,7 +59,7 @@ from .kernels_common import (
     STATS_LEN,
     loading_compression,
 )
-from .observation import Channel, linear_feature, log_feature, normalised_force, push_history, write_latest
+from .observation import channel_values, linear_feature, log_feature, normalised_force, push_history, write_latest
 from .reward import N_TERMS, reward_terms
 from .rng import normal_pair
 from .rows import env_rows
@@ -259,10 +259,8 @@ def end_decision(task, med, springs, o, stats, n_sub, dU, h, obs_e, terms_e):
     o.cylinder_displacement = v * task.decision_time - advance
     o.cylinder_position += o.cylinder_displacement
     end, mean = sensor_readings(task, springs.key, med.n_springs, springs.istate[fast.I_STEP], force_now, mean_force)
-    push_history(task, h, obs_e, Channel.force, end)
-    push_history(task, h, obs_e, Channel.mean_force, mean)
-    push_history(task, h, obs_e, Channel.K, log_feature(K, task.K_min, task.K_max))
-    push_history(task, h, obs_e, Channel.v, linear_feature(v, task.v_min, task.v_max))
+    push_history(task, h, obs_e, channel_values(force=end, mean_force=mean, K=log_feature(K, task.K_min, task.K_max),
+                                                v=linear_feature(v, task.v_min, task.v_max)))
     write_latest(task, o.stop_position, o.cylinder_position, obs_e)
     o.force = force_now
     o.mean_force = mean_force

@@ -9,11 +9,13 @@ Two kinds of feature:
 The observation is the channels one after another, then the latest features:
 ``obs = [force (L) | mean_force (L) | K (L) | v (L) | stop | cylinder]``.  ``feature_slices``
 gives every feature's slice, so nothing else needs to know an offset.  Adding a feature is
-one row here plus the line that writes its value (``push_history`` or ``write_latest``).
+one row here plus its value: a parameter of ``channel_values`` and its value where
+``decision.end_decision`` calls it, or a line of ``write_latest``.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import namedtuple
 from typing import NamedTuple
@@ -115,21 +117,39 @@ def channel_bounds(task, channel):
 
 
 @njit(**INLINE_KERNEL)
-def push_history(task, hist, obs, channel, value):
-    """Append ``value`` to ``hist[channel]`` and, clipped to the channel's bounds, to its slice of ``obs``,
-    dropping the oldest entry of each: ``obs`` stays the history clipped to ``feature_bounds``, at the cost of
-    two copies and one clip (two loops, which numba vectorises, where one loop over both arrays it does
-    not).  A reset's ``history_length`` decisions write every entry."""
+def channel_values(force, mean_force, K, v):
+    """One decision's history values, as ``push_history`` takes them: one parameter per history
+    channel, named and ordered as ``HISTORY_CHANNELS`` (checked when this module loads)."""
+    return (force, mean_force, K, v)
+
+
+if list(inspect.signature(channel_values.py_func).parameters) != [f.name for f in HISTORY_CHANNELS]:
+    raise ImportError("observation.channel_values must take one parameter per HISTORY_CHANNELS row, in order")
+
+
+@njit(**INLINE_KERNEL)
+def push_history(task, hist, obs, values):
+    """Append one decision to the history: ``values[c]`` (one value per channel, in ``HISTORY_CHANNELS``
+    order) to channel ``c`` of ``hist`` and, clipped to the channel's bounds, to its slice of ``obs``,
+    dropping the oldest entry of each.  ``obs`` stays the history clipped to ``feature_bounds``.
+
+    One pass over each array shifts every channel at once (a channel's newest entry briefly holds the
+    next channel's oldest, then its value); a reset's ``history_length`` decisions write every entry.
+    """
+    if len(values) != N_CHANNELS:
+        raise ValueError("push_history takes one value per history channel")
+    n = hist.size
     L = hist.shape[1]
-    row = hist[channel]
-    start = channel * L
-    for i in range(L - 1):
-        row[i] = row[i + 1]
-    for i in range(start, start + L - 1):
+    flat = hist.reshape(n)
+    for i in range(n - 1):
+        flat[i] = flat[i + 1]
+    for i in range(n - 1):
         obs[i] = obs[i + 1]
-    row[L - 1] = value
-    lo, hi = channel_bounds(task, channel)
-    obs[start + L - 1] = min(hi, max(lo, value))
+    for channel in range(N_CHANNELS):
+        value = values[channel]
+        lo, hi = channel_bounds(task, channel)
+        hist[channel, L - 1] = value
+        obs[channel * L + L - 1] = min(hi, max(lo, value))
 
 
 @njit(**INLINE_KERNEL)
