@@ -148,6 +148,7 @@ def install_locator(cache_dir: Path) -> None:
         """Cache location and freshness stamp for functions defined in this copy of jam_env."""
 
         def __init__(self, py_func, py_file):
+            self._py_file = py_file  # numba names it in the warning for a kernel it cannot cache
             self._lineno = py_func.__code__.co_firstlineno
             # One sub-directory per source directory (a hash of its path), like numba's own locators:
             # two checkouts never share files.

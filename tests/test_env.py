@@ -242,7 +242,7 @@ def test_terminate_on_spanning_option():
     assert not any(env.step(np.array([1.0], dtype=np.float32))[2] for _ in range(100))
 
 
-@pytest.mark.parametrize("num_envs", [1, 4, 5])  # fewer envs than threads, even and uneven shares per thread
+@pytest.mark.parametrize("num_envs", [1, 4, 5, 70])  # fewer envs than threads; one env per share; shares of 1 and 2
 def test_vector_env_serial_and_parallel_kernels_agree(num_envs):
     rng = np.random.default_rng(5)
     actions = rng.uniform(-1, 1, (30, num_envs, 1))

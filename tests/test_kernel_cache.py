@@ -410,6 +410,7 @@ def test_cache_warm_leaves_nothing_to_compile(tmp_path):
                           cwd=ROOT, env=env, timeout=600)
     assert warm.returncode == 0, warm.stderr
     assert "kernels compiled" in warm.stdout and notices(warm.stderr) == 1
+    assert "could not save" not in warm.stderr and "Cannot cache" not in warm.stderr, warm.stderr  # all cacheable
     run = subprocess.run([sys.executable, "-c", WARM_CHECK], capture_output=True, text=True, cwd=ROOT, env=env,
                          timeout=300)
     assert run.returncode == 0, run.stderr

@@ -44,7 +44,7 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit, prange
 
 from . import fast
 from .jit import INLINE_KERNEL, KERNEL
@@ -276,6 +276,11 @@ def burn_in_steps(task, med, max_du, phase):
     return np.int64(math.ceil((task.burn_in + phase) * med.window / max_du))
 
 
+#: Most calls of the serial kernel one parallel batch call makes (its shares of the envs): a few per
+#: thread on machines up to dozens of cores, each call a few envs long in a batch of hundreds.
+PARALLEL_SHARES = 64
+
+
 @njit(**KERNEL)
 def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms,
                       out, out_rows, terminated, stages, budget, first, stop):
@@ -366,11 +371,12 @@ def batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mo
 @njit(parallel=True, **KERNEL)
 def batch_step(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards, terms, out,
                out_rows, terminated, stages, budget, first, stop):
-    """The same, spread over numba's threads: each thread runs ``batch_step_serial`` on one contiguous
-    share of the envs (the split numba's static schedule gives a loop over the envs, with one call per
-    thread instead of one per env)."""
+    """The same, spread over numba's threads: ``batch_step_serial`` runs once per share of the envs, up
+    to ``PARALLEL_SHARES`` contiguous shares, which numba's static schedule spreads evenly over its
+    threads (fewer calls than one per env; the thread count itself, ``numba.get_num_threads()``, read in a
+    kernel would keep it out of the disk cache)."""
     n = stop - first
-    shares = min(n, get_num_threads())
+    shares = min(n, PARALLEL_SHARES)
     for i in prange(shares):
         s = np.int64(i)  # prange's index is a uint64: the serial kernel is compiled for int64 only
         batch_step_serial(fbuf, ibuf, keys, jdepth, media, max_du, task, actions, mode, phases, hist, obs, rewards,
