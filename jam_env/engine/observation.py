@@ -15,7 +15,6 @@ one row here plus its value: a parameter of ``channel_values`` and its value whe
 
 from __future__ import annotations
 
-import inspect
 import math
 from collections import namedtuple
 from typing import NamedTuple
@@ -119,12 +118,24 @@ def channel_bounds(task, channel):
 @njit(**INLINE_KERNEL)
 def channel_values(force, mean_force, K, v):
     """One decision's history values, as ``push_history`` takes them: one parameter per history
-    channel, named and ordered as ``HISTORY_CHANNELS`` (checked when this module loads)."""
+    channel, named as ``HISTORY_CHANNELS`` and returned in its order (checked when this module loads)."""
     return (force, mean_force, K, v)
 
 
-if list(inspect.signature(channel_values.py_func).parameters) != [f.name for f in HISTORY_CHANNELS]:
-    raise ImportError("observation.channel_values must take one parameter per HISTORY_CHANNELS row, in order")
+def _check_channel_values() -> None:
+    """``channel_values`` called by keyword with every channel's name returns them in the table's order
+    (a missing, extra or misplaced channel is refused on import, not found in a trajectory)."""
+    names = tuple(f.name for f in HISTORY_CHANNELS)
+    try:
+        ok = channel_values.py_func(**{name: name for name in names}) == names
+    except TypeError:
+        ok = False
+    if not ok:
+        raise ImportError("observation.channel_values must take one parameter per HISTORY_CHANNELS row and "
+                          "return them in the table's order")
+
+
+_check_channel_values()
 
 
 @njit(**INLINE_KERNEL)
@@ -136,8 +147,6 @@ def push_history(task, hist, obs, values):
     One pass over each array shifts every channel at once (a channel's newest entry briefly holds the
     next channel's oldest, then its value); a reset's ``history_length`` decisions write every entry.
     """
-    if len(values) != N_CHANNELS:
-        raise ValueError("push_history takes one value per history channel")
     n = hist.size
     L = hist.shape[1]
     flat = hist.reshape(n)
