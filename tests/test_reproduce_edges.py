@@ -150,6 +150,28 @@ def test_interrupted_process_map_ends_running_tasks_and_workers_print_nothing(ta
     assert stderr == ""
 
 
+def test_ended_pool_leaves_no_child_listed_and_no_manager_thread():
+    """Ending a pool reaps its workers in this process's bookkeeping too.
+
+    The pool's manager thread reaps the terminated workers as well; a join racing it used to
+    return before the exit status was recorded, so ``active_children()`` still listed a reaped
+    worker (in 2-7 of 20 rounds) and the thread outlived the interrupted ``map``.
+    """
+    import multiprocessing
+
+    from jam_env.paper.analysis.executors import ProcessExecutor, _end
+
+    for _ in range(10):
+        pool = ProcessExecutor(2, progress=False)._new_pool()
+        running = pool.submit(time.sleep, 60.0)
+        pool.submit(time.sleep, 0.0).result(timeout=30)
+        manager = pool._executor_manager_thread
+        _end(pool)
+        assert not manager.is_alive()
+        assert multiprocessing.active_children() == []
+        assert running.done()
+
+
 _DASK_SCRIPT = RESTORE_SIGINT + textwrap.dedent("""
     import os, signal, sys, threading, time
     from jam_env.paper.analysis.executors import DaskExecutor

@@ -92,12 +92,21 @@ def _worker_init() -> None:
 
 
 def _end(pool: ProcessPoolExecutor) -> None:
-    """End ``pool`` now: cancel the tasks not started and terminate the workers running the others."""
+    """End ``pool`` now: cancel the tasks not started and terminate the workers running the others.
+
+    The pool's manager thread sees the workers die and reaps them itself; joining a worker
+    here at the same time can lose that race (the thread's ``waitpid`` takes the exit status,
+    and this one returns before the thread has recorded it), which left the worker listed as
+    a live child.  So the manager thread is joined first, then the workers.
+    """
     with _sigint_deferred():
         processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
+        manager = getattr(pool, "_executor_manager_thread", None)
         for proc in processes:
             proc.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
+        if manager is not None:
+            manager.join(timeout=5.0)
         for proc in processes:
             proc.join(timeout=5.0)
 
