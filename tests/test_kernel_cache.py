@@ -161,6 +161,16 @@ def test_import_without_writable_cache_location(tmp_writable):
         shutil.rmtree(base, ignore_errors=True)
 
 
+def test_import_with_numbas_jit_disabled_is_refused_by_name():
+    """numba's pure-Python mode cannot run the kernels: the import says so instead of failing inside them."""
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    done = subprocess.run([sys.executable, "-c", "import jam_env"], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 1
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("ImportError: jam_env needs numba's compiler") and "NUMBA_DISABLE_JIT" in last, done.stderr
+
+
 def test_cache_subcommand_shows_and_clears(tmp_path, monkeypatch, capsys):
     root = tmp_path / "cache"
     monkeypatch.setenv("JAM_ENV_CACHE_DIR", str(root))

@@ -15,7 +15,15 @@ bypass the fallback when no directory is writable).
 
 from __future__ import annotations
 
+import numba
+
 from .._cache import CACHE_DIR
+
+if numba.config.DISABLE_JIT:
+    # The kernels are built on compiled-only features (typed record fields, ``.py_func``, explicit
+    # signatures): in numba's pure-Python mode they would fail later, deep inside the first step.
+    raise ImportError("jam_env needs numba's compiler, and NUMBA_DISABLE_JIT is set (numba.config.DISABLE_JIT "
+                      "is true); unset it to import jam_env")
 
 CACHE = CACHE_DIR is not None
 KERNEL = {"cache": CACHE, "_nrt": False}
