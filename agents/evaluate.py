@@ -416,7 +416,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--episodes must be at least 1; got {args.episodes}")
     if args.tune_episodes < 1:
         parser.error(f"--tune-episodes must be at least 1; got {args.tune_episodes}")
-    if args.oracle_horizon is not None and args.oracle_horizon < 0 or not 1 <= args.oracle_levels <= 64:
+    if (args.oracle_horizon is not None and args.oracle_horizon < 0) or not 1 <= args.oracle_levels <= 64:
         parser.error("--oracle-horizon must be >= 0 and --oracle-levels in [1, 64]")
     for flag in ("json", "md", "png"):
         target = getattr(args, flag)
@@ -425,10 +425,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.task is not None and args.model is not None:
         parser.error("--task: a model is evaluated on the task it was trained on (change a setting with --env-kwarg)")
     overrides = parse_env_overrides(args.env_kwarg)
-    env_kwargs = {**jam_env.TASK_IDS[args.task or "JamDrag-v0"], **overrides}
+    # Without a model, a registered task's settings; with one, the settings it was trained with (below).
+    env_kwargs = overrides if args.model is not None else {**jam_env.TASK_IDS[args.task or "JamDrag-v0"], **overrides}
     control = args.control
     if args.model is not None:
-        env_kwargs = overrides
         info = Path(args.model) / "training.json"
         if info.exists():
             try:
