@@ -8,7 +8,7 @@ from gymnasium.envs.registration import register, registry
 
 from . import _compat
 from ._version import __version__ as __version__
-from .engine import AVALANCHE_DTYPE, ENGINES, DragParams, RunResult, Simulator, simulate
+from .engine import AVALANCHE_DTYPE, ENGINES, DragParams, LayeredBed, RunResult, Simulator, simulate
 from .errors import InvalidArgumentError
 from .task import CONTROLS, REWARD_TERMS, SCENES, TaskConfig
 from .task.common import reward_terms
@@ -57,8 +57,8 @@ for _task_id, _kwargs in TASK_IDS.items():
 
 __all__ = [
     "AVALANCHE_DTYPE", "CONTROLS", "ENGINES", "MAX_EPISODE_STEPS", "REWARD_TERMS", "SCENES", "TASK_IDS",
-    "DragParams", "InvalidArgumentError", "JamDragEnv", "JamDragVectorEnv", "RunResult", "Simulator", "TaskConfig",
-    "reward_terms", "simulate",
+    "DragParams", "InvalidArgumentError", "JamDragEnv", "JamDragVectorEnv", "LayeredBed", "RunResult", "Simulator",
+    "TaskConfig", "reward_terms", "simulate",
 ]
 
 

@@ -254,7 +254,7 @@ def _any_corruptions():
 
     return {
         "format": put("format", "something.else"), "newer version": put("version", STATE_VERSION + 1),
-        "older version": put("version", STATE_VERSION - 1), "version as str": put("version", str(STATE_VERSION)),
+        "older version": put("version", 1), "version as str": put("version", str(STATE_VERSION)),
         "no arrays": drop("arrays"), "no params": drop("params"), "no controls": drop("controls"),
         "no seed": drop("seed"), "no engine": drop("engine"),
         "unknown engine": put("engine", "gpu"), "bad seed": put("seed", -5),
@@ -330,6 +330,9 @@ def test_state_that_is_not_a_mapping(bad):
 @pytest.mark.parametrize("engine", ENGINES)
 def test_every_named_array_is_reported_by_name(engine):
     sim, good = _state(engine)
+    sim = Simulator(small(d=2), seed=11, engine=engine, layers=[(3.0, 2.0), (8.0, 0.5)])  # bed arrays not empty
+    sim.advance(4321, K=1.5)
+    good = sim.get_state()
     for name in good["arrays"]:
         bad = copy.deepcopy(good)
         bad["arrays"][name] = np.concatenate([bad["arrays"][name]] * 2)

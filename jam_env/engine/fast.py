@@ -30,9 +30,10 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from .bed import B_BASE, B_DT, B_K_T, B_V, bed_k_t, count_depths, is_layered, layer_at, move_spring
 from .failure_queue import queue_build, queue_peek, queue_pop, queue_push
 from .jit import INLINE_KERNEL, KERNEL
-from .kernels_common import add_avalanche, add_force_steps, add_slip_work, write_record
+from .kernels_common import add_avalanche, add_force_steps, add_slip_work, loading_compression, write_record
 from .rng import threshold_draw
 
 # Slots of the float state vector.
@@ -113,6 +114,15 @@ def fast_force_exact(R, jdepth, U, k0, F0):
 
 
 @njit(**KERNEL)
+def fast_force_exact_layered(R, jdepth, layer, k0, U, F0):
+    """``F = F0 + sum_n k0[layer_n]*j_n*(U - R_n)`` from scratch, on a layered bed."""
+    total = 0.0
+    for n in range(R.shape[0]):
+        total += k0[layer[n]] * jdepth[n] * (U - R[n])
+    return F0 + total
+
+
+@njit(**KERNEL)
 def _rebase(R, P, offset):
     for n in range(R.shape[0]):
         R[n] -= offset
@@ -135,32 +145,48 @@ def _bulk_reset(R, theta, P, rcount, key, theta_lo, theta_span):
 
 
 @njit(**INLINE_KERNEL)
-def fast_cascade(U, s, qu, med, K, p_max, n, prev):
+def fast_cascade(U, s, qu, med, K, p_max, n, prev, bed):
     """Relax a loaded state at compression ``U``; ``n`` (the queue's first spring, with its
-    list predecessor ``prev`` from ``queue_peek``) must fail.
+    list predecessor ``prev`` from ``queue_peek``) must fail.  On a layered ``bed`` the springs'
+    own stiffnesses enter and each reset spring joins the layer where the slip ends (``bed.py``).
 
     Returns ``(n_reset, slip, depth, p_max, spanning)``.  After a spanning
     avalanche the offset is reset: all ``R_n = 0`` and the caller must take ``U = 0``.
     """
     R, P, jdepth, failed = s.R, s.P, s.jdepth, qu.failed
     buckets, inv_w = med.buckets, med.inv_w
+    layered = is_layered(bed)
     depth = jdepth[n]
-    released = 0.0  # sum_B j_n x_n (times k0 gives the released force)
+    released = 0.0  # sum_B j_n x_n (times k0 gives the released force); layered: sum_B k_n x_n
     unreset_depth_sum = med.depth_sum
+    lo, hi = 0, 0  # the layers that hold springs: the failures' sums run over these alone
+    if layered:
+        lo = bed.unreset.shape[0]
+        for L in range(bed.unreset.shape[0]):
+            bed.unreset[L] = bed.depth_sum[L]
+            if bed.depth_sum[L] > 0:
+                lo = min(lo, L)
+                hi = L + 1
     slip = 0.0
     n_failed = 0
     while True:  # failures in threshold order; the slip only grows
         if U + slip >= p_max or n == -1:  # every remaining spring fails: finish in bulk
-            slip, p_max = _spanning_avalanche(U, s, qu, med, K)
+            slip, p_max = _spanning_avalanche(U, s, qu, med, K, bed)
             return R.shape[0], slip, depth, p_max, True
         if P[n] > U + slip:
             break
         queue_pop(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q, n, prev)
-        released, unreset_depth_sum, slip, n_failed = _fail(
-            n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, med.k0, K)
+        if layered:
+            released, slip, n_failed = _fail_layered(n, U, R, jdepth, failed, n_failed, released, bed, K, lo, hi)
+        else:
+            released, unreset_depth_sum, slip, n_failed = _fail(
+                n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, med.k0, K)
         n, prev = queue_peek(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q)
     end = U + slip
-    p_max = _reset_failed(s, failed, n_failed, end, med, p_max)
+    if layered:
+        p_max = _reset_failed_layered(s, failed, n_failed, end, bed, p_max)
+    else:
+        p_max = _reset_failed(s, failed, n_failed, end, med, p_max)
     for b in range(n_failed):
         queue_push(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q, failed[b])
     return n_failed, slip, depth, p_max, False
@@ -175,6 +201,42 @@ def _fail(n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, k0, K)
     unreset_depth_sum -= j
     failed[n_failed] = n
     return released, unreset_depth_sum, k0 * released / (K + k0 * unreset_depth_sum), n_failed + 1
+
+
+@njit(**INLINE_KERNEL)
+def _fail_layered(n, U, R, jdepth, failed, n_failed, released, bed, K, lo, hi):
+    """``_fail`` on a layered bed: ``D = sum_B k_n x_n / (K + sum_L k0_L*unreset_L)`` with the springs' own
+    ``k_n = k0[layer_n]*j_n`` and exact per-layer depth sums ``bed.unreset``, summed over the layers
+    ``lo <= L < hi`` that hold springs.  Returns ``(released, slip, count)``."""
+    j = jdepth[n]
+    L = bed.layer[n]
+    released += bed.k0[L] * j * (U - R[n])
+    bed.unreset[L] -= j
+    failed[n_failed] = n
+    return released, released / (K + bed_k_t(bed.k0, bed.unreset, lo, hi)), n_failed + 1
+
+
+@njit(**INLINE_KERNEL)
+def _reset_failed_layered(s, failed, n_failed, end, bed, p_max):
+    """``_reset_failed`` on a layered bed: the springs join the layer at relative advance ``base + end``
+    and draw their thresholds in its window.  Returns the new ``P_max``."""
+    R, theta, P, rcount = s.R, s.theta, s.P, s.rcount
+    L = layer_at(bed.start, bed.bstate[B_BASE] + end)
+    low, span = bed.theta_low[L], bed.theta_span[L]
+    moved = False
+    for b in range(n_failed):
+        n = failed[b]
+        R[n] = end
+        rcount[n] += 1
+        moved |= move_spring(bed, n, s.jdepth[n], L)
+        t = threshold_draw(s.key, n, rcount[n], low, span)
+        theta[n] = t
+        P[n] = end + t
+        if P[n] > p_max:
+            p_max = P[n]
+    if moved:
+        bed.bstate[B_K_T] = bed_k_t(bed.k0, bed.depth_sum, 0, bed.k0.shape[0])
+    return p_max
 
 
 @njit(**INLINE_KERNEL)
@@ -195,16 +257,28 @@ def _reset_failed(s, failed, n_failed, end, med, p_max):
 
 
 @njit(**KERNEL)
-def _spanning_avalanche(U, s, qu, med, K):
+def _spanning_avalanche(U, s, qu, med, K, bed):
     """Every spring fails: ``D = sum_n k_n x_n / K`` in one O(N) pass, then all reset at ``U = 0``
-    (the offset is dropped) and the queue is rebuilt.  Returns ``(slip, p_max)``."""
+    (the offset is dropped) and the queue is rebuilt; on a layered bed all join the layer where the
+    slip ends.  Returns ``(slip, p_max)``."""
     R, jdepth = s.R, s.jdepth
-    released = 0.0
-    for m in range(R.shape[0]):
-        released += jdepth[m] * (U - R[m])
-    p_max = _bulk_reset(R, s.theta, s.P, s.rcount, s.key, med.theta_low, med.theta_span)
+    if is_layered(bed):
+        released = fast_force_exact_layered(R, jdepth, bed.layer, bed.k0, U, 0.0)
+        slip = released / K
+        bed.bstate[B_BASE] += U + slip
+        L = layer_at(bed.start, bed.bstate[B_BASE])
+        for m in range(R.shape[0]):
+            bed.layer[m] = L
+        bed.bstate[B_K_T] = count_depths(bed, jdepth)
+        p_max = _bulk_reset(R, s.theta, s.P, s.rcount, s.key, bed.theta_low[L], bed.theta_span[L])
+    else:
+        released = 0.0
+        for m in range(R.shape[0]):
+            released += jdepth[m] * (U - R[m])
+        slip = med.k0 * released / K
+        p_max = _bulk_reset(R, s.theta, s.P, s.rcount, s.key, med.theta_low, med.theta_span)
     queue_build(s.P, med.buckets, qu.head, qu.link, qu.hk, qu.hi, med.inv_w, 0.0, qu.q)
-    return med.k0 * released / K, p_max
+    return slip, p_max
 
 
 @njit(**INLINE_KERNEL)
@@ -224,7 +298,7 @@ def _first_failure(u_anchor, load_steps, dU, target, limit):
 
 
 @njit(**KERNEL)
-def fast_run(s, qu, med, K, dU, n_steps, rec, budget):
+def fast_run(s, qu, med, K, dU, n_steps, rec, budget, bed):
     """Advance ``n_steps`` steps of the paper's algorithm at compression ``dU`` per step (Sec. II, eqs. 1-3).
 
     Args:
@@ -238,6 +312,10 @@ def fast_run(s, qu, med, K, dU, n_steps, rec, budget):
             set and the record buffers are full.
         budget: work allowed in this call, in spring resets (``EVENT_WORK`` more per failure step); the
             run stops early, before a failure step, once that much is done (``inf``: no limit).
+        bed: the layered bed (``bed.BedArrays``; one layer or empty arrays: the uniform medium of ``med``).
+            On a layered bed ``k_t`` changes at resets, so ``dU`` is recomputed from ``bed.bstate``'s
+            velocity and time step (eqs. 1-2 or 3) at the start and after every change of ``k_t``, and
+            the ``dU`` passed is not used.
 
     Both early stops fall between two events, where the next call takes up exactly what this one
     would have done: a run split by them is the unsplit run bit for bit, statistics included.
@@ -250,6 +328,11 @@ def fast_run(s, qu, med, K, dU, n_steps, rec, budget):
     n_springs = R.shape[0]
     cap = rec.step.shape[0]
     k_t = med.k_t
+    layered = is_layered(bed)
+    if layered:
+        k_t = count_depths(bed, jdepth)
+        bed.bstate[B_K_T] = k_t
+        dU = loading_compression(K, bed.bstate[B_V], bed.bstate[B_DT], k_t, med.exact)
     # Fold pending loading into the anchor when the step size changes.
     if dU != fstate[F_DU]:
         m_old = istate[I_LOAD_STEPS]
@@ -293,7 +376,7 @@ def fast_run(s, qu, med, K, dU, n_steps, rec, budget):
         m_load += 1
         U = loaded(u_anchor, m_load, dU)
         force_loaded = loaded(f_anchor, m_load, rise)
-        n_reset, slip, depth, p_max, spanning = fast_cascade(U, s, qu, med, K, p_max, first, first_prev)
+        n_reset, slip, depth, p_max, spanning = fast_cascade(U, s, qu, med, K, p_max, first, first_prev, bed)
         m_load = 0
         if spanning:
             u_anchor = 0.0
@@ -305,8 +388,17 @@ def fast_run(s, qu, med, K, dU, n_steps, rec, budget):
                 _rebase(R, P, u_anchor)
                 queue_build(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, 0.0, qu.q)
                 p_max -= u_anchor
+                if layered:
+                    bed.bstate[B_BASE] += u_anchor
+                    f_anchor = fast_force_exact_layered(R, jdepth, bed.layer, bed.k0, 0.0, med.ambient_force)
+                else:
+                    f_anchor = fast_force_exact(R, jdepth, 0.0, med.k0, med.ambient_force)
                 u_anchor = 0.0
-                f_anchor = fast_force_exact(R, jdepth, 0.0, med.k0, med.ambient_force)
+        if layered and bed.bstate[B_K_T] != k_t:  # springs changed layer: a new slope from here on
+            k_t = bed.bstate[B_K_T]
+            dU = loading_compression(K, bed.bstate[B_V], bed.bstate[B_DT], k_t, med.exact)
+            fstate[F_DU] = dU
+            rise = k_t * dU
         work += n_reset + EVENT_WORK
         add_avalanche(stats, n_reset, slip, K, n_springs)
         add_slip_work(stats, slip, f_anchor, K)

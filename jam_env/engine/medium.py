@@ -46,16 +46,21 @@ def rebase_point(theta_low: float, theta_span: float) -> float:
     return REBASE_WINDOWS * (theta_low + theta_span)
 
 
-def medium_record(params: DragParams, out: np.ndarray | None = None) -> np.ndarray:
-    """The record of ``params`` (a one-element ``MEDIUM_DTYPE`` array, or written into ``out[...]``)."""
+def medium_record(params: DragParams, out: np.ndarray | None = None,
+                  queue_window: tuple[float, float] | None = None) -> np.ndarray:
+    """The record of ``params`` (a one-element ``MEDIUM_DTYPE`` array, or written into ``out[...]``).
+
+    ``queue_window``, ``(theta_low, theta_span)``, sizes the failure queue and the rebase point for
+    failure compressions wider than the scene's own (a layered bed's, ``bed.queue_window``)."""
     rec = np.zeros(1, dtype=MEDIUM_DTYPE) if out is None else out
-    buckets, n_buckets, inv_w = queue_parameters(params.theta_low, params.theta_span, params.n_springs)
+    q_low, q_span = (params.theta_low, params.theta_span) if queue_window is None else queue_window
+    buckets, n_buckets, inv_w = queue_parameters(q_low, q_span, params.n_springs)
     values = {
         "f0": params.f0, "g0": params.g0, "g1": params.g1, "k0": params.k0, "k_t": params.k_t,
         "depth_sum": params.depth_sum, "n_springs": params.n_springs, "exact": params.exact,
         "ambient_force": params.ambient_force, "theta_low": params.theta_low, "theta_span": params.theta_span,
         "window": params.theta_low + params.theta_span,
-        "rebase_at": rebase_point(params.theta_low, params.theta_span),
+        "rebase_at": rebase_point(q_low, q_span),
         "buckets": buckets, "n_buckets": n_buckets, "inv_w": inv_w,
     }
     for name, value in values.items():

@@ -10,6 +10,12 @@ Per time step (Kahng et al. 2001, text around eqs. 1-3; docs/model.md, "One time
    this step, each of which gains ``k_ij*l``.  Repeat until no spring fails.
 3. The avalanche size is the number of springs reset in the step.
 
+On a layered bed (``bed.py``) every spring has its own ``k_n = k0[layer_n]*j``, the loading
+``dU`` follows the collective stiffness ``k_t = sum_n k_n`` at the start of each step, and the
+springs reset in a step join the layer at the relative advance where the step ends (the position
+after its loading and all its slips; a reset spring stays at ``f0*j`` until then, so its
+stiffness does not enter the step).  With one layer the arithmetic is the uniform medium's, bit for bit.
+
 Cost: O(N) per step plus O(N) per sweep.  This engine is the oracle the fast
 engine is checked against; it favours transparency over speed.
 """
@@ -21,8 +27,17 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from .bed import B_DT, B_K_T, B_POSITION, B_V, bed_k_t, count_depths, is_layered, layer_at, move_spring
 from .jit import KERNEL
-from .kernels_common import STAT_FORCE_MAX, STAT_FORCE_SUM, STAT_STEPS, add_avalanche, add_slip_work, write_record
+from .kernels_common import (
+    STAT_FORCE_MAX,
+    STAT_FORCE_SUM,
+    STAT_STEPS,
+    add_avalanche,
+    add_slip_work,
+    loading_compression,
+    write_record,
+)
 from .rng import threshold_draw
 
 #: The paper's state of one scene: spring forces ``f``, thresholds ``g``, reset counts, ``istate[0]``
@@ -51,8 +66,9 @@ def reference_force(f):
 
 
 @njit(**KERNEL)
-def reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1, k0, K, dU, depth_sum):
-    """One time step of the paper's algorithm.
+def reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1, k0, layer, depth_sum, unreset, K, dU):
+    """One time step of the paper's algorithm; spring ``n`` has stiffness ``k0[layer[n]]*j_n``
+    (``depth_sum[L]``: the exact sum of ``j`` over layer ``L``, ``unreset``: scratch of its length).
 
     Returns ``(size, slip, depth)``: the number of springs reset, the total
     cylinder displacement ``D = sum(l)`` and the depth ``j`` of the spring that
@@ -61,12 +77,13 @@ def reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1, k0, K, dU,
     """
     n_springs = f.shape[0]
     for n in range(n_springs):  # 1. loading
-        f[n] += k0 * jdepth[n] * dU
+        f[n] += k0[layer[n]] * jdepth[n] * dU
         reset_flag[n] = False
     size = 0
     slip = 0.0
     depth = 0
-    unreset_depth_sum = depth_sum  # sum' of j over springs not reset (exact integer)
+    for L in range(depth_sum.shape[0]):  # sum' of j over springs not reset, per layer (exact integers)
+        unreset[L] = depth_sum[L]
     first_sweep = True
     while True:  # 2. relaxation sweeps
         released = 0.0
@@ -77,7 +94,7 @@ def reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1, k0, K, dU,
                 continue
             j = jdepth[n]
             if first_sweep:
-                overshoot = (f[n] - g[n]) / (k0 * j)
+                overshoot = (f[n] - g[n]) / (k0[layer[n]] * j)
                 if overshoot > best:
                     best = overshoot
                     depth = j
@@ -86,28 +103,42 @@ def reference_step(f, g, rcount, jdepth, reset_flag, key, f0, g0, g1, k0, K, dU,
             rcount[n] += 1
             g[n] = threshold_draw(key, n, rcount[n], g0 * j, (g1 - g0) * j)
             reset_flag[n] = True
-            unreset_depth_sum -= j
+            unreset[layer[n]] -= j
             n_failed += 1
         if n_failed == 0:
             break
         first_sweep = False
         size += n_failed
-        step_back = released / (K + k0 * unreset_depth_sum)
+        step_back = released / (K + bed_k_t(k0, unreset, 0, k0.shape[0]))
         slip += step_back
         for n in range(n_springs):
             if not reset_flag[n]:
-                f[n] += k0 * jdepth[n] * step_back
+                f[n] += k0[layer[n]] * jdepth[n] * step_back
     return size, slip, depth
 
 
 @njit(**KERNEL)
-def reference_run(s, med, K, dU, n_steps, rec):
+def join_layer(bed, jdepth, reset_flag, position):
+    """The springs reset in a step (``reset_flag``) join the layer at relative advance ``position``;
+    returns the collective stiffness ``k_t`` after it."""
+    L = layer_at(bed.start, position)
+    for n in range(jdepth.shape[0]):
+        if reset_flag[n]:
+            move_spring(bed, n, jdepth[n], L)
+    return bed_k_t(bed.k0, bed.depth_sum, 0, bed.k0.shape[0])
+
+
+@njit(**KERNEL)
+def reference_run(s, med, K, dU, n_steps, rec, bed):
     """Run up to ``n_steps`` steps of the paper's algorithm; stop early if the record buffers fill.
 
     Args:
         s: the scene's state (``RefSprings``), updated in place.
         med: the scene's medium record (``medium.MEDIUM_DTYPE``).
         K, dU, n_steps: the holder's stiffness, the compression per loading step, the steps to take.
+        bed: the bed (``bed.BedArrays``, at least one layer).  On a layered bed ``dU`` is recomputed from
+            ``bed.bstate``'s velocity and time step and the current ``k_t`` before every step (the ``dU``
+            passed is not used), and ``bstate[B_POSITION]`` counts the relative advance.
         rec: what to record (``fast.Recording``): force samples go to
             ``force_out[step//force_every - force_origin - 1]`` at global steps that are multiples of
             ``force_every`` (none if 0).
@@ -120,11 +151,24 @@ def reference_run(s, med, K, dU, n_steps, rec):
     cap = rec.step.shape[0]
     n_rec = 0
     done = 0
+    layered = is_layered(bed)
+    k_t = med.k_t
+    if layered:
+        k_t = count_depths(bed, s.jdepth)
+    else:
+        bed.depth_sum[0] = med.depth_sum
     while done < n_steps:
         if rec.record and n_rec == cap:
             break
+        if layered:
+            dU = loading_compression(K, bed.bstate[B_V], bed.bstate[B_DT], k_t, med.exact)
         size, slip, depth = reference_step(f, s.g, s.rcount, s.jdepth, s.reset_flag, s.key, med.f0, med.g0, med.g1,
-                                           med.k0, K, dU, med.depth_sum)
+                                           bed.k0, bed.layer, bed.depth_sum, bed.unreset, K, dU)
+        if layered:
+            bed.bstate[B_POSITION] += dU + slip
+            if size > 0:
+                k_t = join_layer(bed, s.jdepth, s.reset_flag, bed.bstate[B_POSITION])
+            bed.bstate[B_K_T] = k_t
         done += 1
         istate[0] += 1
         step = istate[0]

@@ -18,8 +18,21 @@ import numpy as np
 from ..errors import InvalidArgumentError
 from ..validation import check_int, check_real
 from . import fast, reference
+from .bed import (
+    B_BASE,
+    B_DT,
+    B_K_T,
+    B_POSITION,
+    B_V,
+    BSTATE_LEN,
+    LAYER_ARRAYS,
+    LayeredBed,
+    bed_arrays,
+    layer_at,
+    queue_window,
+)
 from .failure_queue import Q_LEN
-from .kernels_common import STAT_FORCE_MAX, STAT_NAMES, new_stats
+from .kernels_common import STAT_FORCE_MAX, STAT_NAMES, loading_compression, new_stats
 from .medium import medium_record
 from .memory import check_memory
 from .params import DragParams
@@ -29,7 +42,8 @@ _EPS = float(np.finfo(np.float64).eps)
 
 ENGINES = ("fast", "reference")
 STATE_FORMAT = "jam_env.Simulator"
-STATE_VERSION = 2
+#: 3 adds the bed (``layers``, the arrays ``layer`` and ``bstate``); version-2 states load as uniform beds.
+STATE_VERSION = 3
 MAX_STEPS_PER_CALL = 2**62
 MAX_STEP_COUNT = 2**63 - 1  #: the global step count is an int64
 
@@ -78,26 +92,67 @@ class RunResult:
 
 
 class _EngineState:
-    """What both engines' states hold: the scene, its seed key, the spring depths ``j`` and the medium
-    record; ``_allocate(n)`` makes the engine's own arrays for ``n`` springs and initialises them."""
+    """What both engines' states hold: the scene, its seed key, the spring depths ``j``, the medium
+    record and the bed (``bed.py``: its kernel arrays ``bed``, every spring in the scene's layer);
+    ``_allocate(n)`` makes the engine's own arrays for ``n`` springs and initialises them."""
 
     name: str
     array_specs: dict[str, type]
+    #: Saved arrays of every engine: each spring's layer and the bed's ``B_*`` slots.
+    bed_specs = {"layer": np.int64, "bstate": np.float64}
 
-    def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray) -> None:
-        self.params, self.key, self.jdepth = params, key, jdepth
-        self.medium = medium_record(params)
+    def __init__(self, params: DragParams, key: np.uint64, jdepth: np.ndarray, layers: LayeredBed) -> None:
+        self.params, self.key, self.jdepth, self.layers = params, key, jdepth, layers
+        self.layered = layers.n_layers > 1
+        self.medium = medium_record(params, queue_window=queue_window(params, layers) if self.layered else None)
+        self.bed = bed_arrays(params, layers, params.n_springs)
+        self.bed.bstate[B_K_T] = params.k_t
+        self.bed.depth_sum[0] = params.depth_sum
         self._allocate(params.n_springs)
 
     def _allocate(self, n: int) -> None:
         raise NotImplementedError
+
+    def __getattr__(self, name: str):  # the bed's saved arrays, read and written by name as the engine's own
+        if name in _EngineState.bed_specs:
+            return getattr(self.__dict__["bed"], name)
+        raise AttributeError(name)
+
+    def spring_k0(self) -> np.ndarray:
+        """``k0`` of every spring's layer."""
+        return self.bed.k0[self.bed.layer]
+
+    @property
+    def k_t(self) -> float:
+        """The collective stiffness now (``sum_n k0[layer_n]*j_n``)."""
+        return float(self.bed.bstate[B_K_T]) if self.layered else self.params.k_t
+
+    def set_motion(self, v: float, dt: float) -> None:
+        """The velocity and time step of the next run, from which a layered bed's ``dU`` follows ``k_t``."""
+        self.bed.bstate[B_V] = v
+        self.bed.bstate[B_DT] = dt
+
+    def check_bed(self) -> None:
+        """``ValueError`` unless ``layer`` and ``bstate`` are a state of this bed."""
+        layer, bstate = self.bed.layer, self.bed.bstate
+        if not np.all(np.isfinite(bstate)):
+            raise ValueError("state: bstate must be finite")
+        if np.any(layer < 0) or np.any(layer >= self.layers.n_layers):
+            raise ValueError(f"state: layer must lie in [0, {self.layers.n_layers - 1}] (the bed's layers)")
+        if not self.layered:
+            return
+        counts = np.bincount(layer, weights=self.jdepth, minlength=self.layers.n_layers)
+        k_t = float(np.dot(self.bed.k0, counts))
+        if not abs(bstate[B_K_T] - k_t) <= 1e-9 * k_t:
+            raise ValueError(f"state: bstate k_t {bstate[B_K_T]!r} does not match the springs' layers ({k_t!r})")
 
 
 class _ReferenceEngine(_EngineState):
     """State of the paper transcription: forces ``f``, thresholds ``g``, reset counts."""
 
     name = "reference"
-    array_specs = {"f": np.float64, "g": np.float64, "rcount": np.int64, "istate": np.int64}
+    array_specs = {"f": np.float64, "g": np.float64, "rcount": np.int64, "istate": np.int64,
+                   **_EngineState.bed_specs}
 
     def _allocate(self, n: int) -> None:
         self.f = np.empty(n)
@@ -115,22 +170,27 @@ class _ReferenceEngine(_EngineState):
         return int(self.istate[0])
 
     def run(self, K, dU, n_steps, rec: fast.Recording):
-        return reference.reference_run(self._springs(), self.medium[0], K, dU, n_steps, rec)
+        return reference.reference_run(self._springs(), self.medium[0], K, dU, n_steps, rec, self.bed)
 
     def force(self) -> float:
         return float(reference.reference_force(self.f))
 
     force_exact = force
 
+    @property
+    def position(self) -> float:
+        return float(self.bed.bstate[B_POSITION])
+
     def compression(self) -> np.ndarray:
         p = self.params
-        return (self.f - p.f0 * self.jdepth) / (p.k0 * self.jdepth)
+        return (self.f - p.f0 * self.jdepth) / (self.spring_k0() * self.jdepth)
 
     def failure_compression(self) -> np.ndarray:
         p = self.params
-        return (self.g - p.f0 * self.jdepth) / (p.k0 * self.jdepth)
+        return (self.g - p.f0 * self.jdepth) / (self.spring_k0() * self.jdepth)
 
     def check(self) -> None:
+        self.check_bed()
         if not np.all(np.isfinite(self.f)) or not np.all(np.isfinite(self.g)):
             raise ValueError("state: forces and thresholds must be finite")
         if np.any(self.f >= self.g):
@@ -153,7 +213,7 @@ class _FastEngine(_EngineState):
 
     name = "fast"
     array_specs = {"R": np.float64, "theta": np.float64, "P": np.float64, "rcount": np.int64,
-                   "fstate": np.float64, "istate": np.int64}
+                   "fstate": np.float64, "istate": np.int64, **_EngineState.bed_specs}
 
     def _allocate(self, n: int) -> None:
         self.R = np.empty(n)
@@ -178,17 +238,25 @@ class _FastEngine(_EngineState):
         return int(self.istate[fast.I_STEP])
 
     def run(self, K, dU, n_steps, rec: fast.Recording):
-        steps, n_rec, _ = fast.fast_run(self._springs(), self.queue, self.medium[0], K, dU, n_steps, rec, np.inf)
+        steps, n_rec, _ = fast.fast_run(self._springs(), self.queue, self.medium[0], K, dU, n_steps, rec, np.inf,
+                                        self.bed)
         return steps, n_rec
 
     def _u(self) -> float:
         return float(fast.state_compression(self.fstate, self.istate))
 
+    @property
+    def position(self) -> float:
+        return float(self.bed.bstate[B_BASE]) + self._u()
+
     def force(self) -> float:
-        return float(fast.state_force(self.fstate, self.istate, self.params.k_t))
+        return float(fast.state_force(self.fstate, self.istate, self.k_t))
 
     def force_exact(self) -> float:
         p = self.params
+        if self.layered:
+            return float(fast.fast_force_exact_layered(self.R, self.jdepth, self.bed.layer, self.bed.k0, self._u(),
+                                                       p.ambient_force))
         return float(fast.fast_force_exact(self.R, self.jdepth, self._u(), p.k0, p.ambient_force))
 
     def compression(self) -> np.ndarray:
@@ -198,18 +266,21 @@ class _FastEngine(_EngineState):
         return self.theta.copy()
 
     def check(self) -> None:
+        self.check_bed()
         validate_fast_state(self.params, self.key, self.jdepth, self.R, self.theta, self.P, self.rcount,
-                            self.fstate, self.istate)
+                            self.fstate, self.istate, self if self.layered else None)
 
 
 def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, R: np.ndarray,
                         theta: np.ndarray, P: np.ndarray, rcount: np.ndarray, fstate: np.ndarray,
-                        istate: np.ndarray) -> None:
+                        istate: np.ndarray, layered: _EngineState | None = None) -> None:
     """Raise ``ValueError`` unless the fast engine's state arrays are one consistent state.
 
     Checks finiteness, thresholds against the counter draws for ``key`` and the reset counts,
     ``P = R + theta``, no spring at or past its threshold, ``P_max`` and the kept force.  On
-    success the scratch queue is marked for a rebuild (``istate[I_QUEUE_READY] = 0``).
+    success the scratch queue is marked for a rebuild (``istate[I_QUEUE_READY] = 0``).  On a
+    layered bed (``layered``: the engine state whose ``bed`` holds the layers) each spring's window,
+    draws and stiffness are its layer's, and its layer is the one at its last reset's position.
     """
     n = params.n_springs
     for name, array in (("R", R), ("theta", theta), ("P", P), ("fstate", fstate)):
@@ -219,16 +290,23 @@ def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, 
         raise ValueError("state: reset and step counters must be non-negative")
     if istate[fast.I_LOAD_STEPS] < 0 or fstate[fast.F_DU] < 0:
         raise ValueError("state: loading counters must be non-negative")
-    lo, hi = params.theta_low, params.theta_low + params.theta_span
-    if np.any(theta < lo) or np.any(theta > hi):
-        raise ValueError(f"state: theta must lie in [{lo:g}, {hi:g}]")
+    if layered is None:
+        low, span, k_t = np.full(n, params.theta_low), np.full(n, params.theta_span), params.k_t
+    else:
+        bed = layered.bed
+        low, span, k_t = bed.theta_low[bed.layer], bed.theta_span[bed.layer], float(bed.bstate[B_K_T])
+    hi = low + span
+    if np.any(theta < low) or np.any(theta > hi):
+        raise ValueError(f"state: theta must lie in [{np.min(low):g}, {np.max(hi):g}] (each spring in its layer's "
+                         "window)")
     U = float(fast.state_compression(fstate, istate))
     if np.min(P) <= U:
         raise ValueError("state: every spring must be below its threshold between steps")
-    drawn = threshold_draws(key, rcount, np.full(n, lo), np.full(n, params.theta_span))
+    drawn = threshold_draws(key, rcount, low, span)
     if np.any(np.abs(theta - drawn) > 4 * _EPS * hi):
         raise ValueError("state: theta does not match the draws for this seed and the reset counts "
                          "rcount (corrupt, or saved under another seed)")
+    hi = float(np.max(hi))
     # R and P are shifted together by every rebase: a few roundings at most.
     tol = 64 * _EPS * max(abs(U), float(np.max(np.abs(R))), hi)
     if np.any(R > U + tol):
@@ -237,8 +315,16 @@ def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, 
         raise ValueError("state: P must equal R + theta for every spring")
     if fstate[fast.F_P_MAX] < np.max(P):
         raise ValueError("state: fstate P_max must bound every P")
-    force = float(fast.state_force(fstate, istate, params.k_t))
-    exact = float(fast.fast_force_exact(R, jdepth, U, params.k0, params.ambient_force))
+    if layered is not None:
+        bed = layered.bed
+        joined = np.array([layer_at.py_func(bed.start, bed.bstate[B_BASE] + r) for r in R], dtype=np.int64)
+        if np.any(joined != bed.layer):
+            raise ValueError("state: layer must be, for every spring, the layer at its last reset's position "
+                             "(bstate base + R)")
+        exact = float(fast.fast_force_exact_layered(R, jdepth, bed.layer, bed.k0, U, params.ambient_force))
+    else:
+        exact = float(fast.fast_force_exact(R, jdepth, U, params.k0, params.ambient_force))
+    force = float(fast.state_force(fstate, istate, k_t))
     if not abs(force - exact) <= 1e-6 * max(abs(force), abs(exact)):
         raise ValueError(f"state: the kept force {force!r} does not match the springs ({exact!r})")
     istate[fast.I_QUEUE_READY] = 0  # rebuild the scratch queue from P on the next run
@@ -300,9 +386,9 @@ def engine_bytes(params: DragParams, engine: str) -> int:
     """Bytes the engine's arrays take for ``params`` (state, scratch and the depth index)."""
     n = params.n_springs
     if engine == "reference":
-        return n * (8 * 4 + 1)
+        return n * (8 * 5 + 1)
     med = medium_record(params)[0]
-    return 8 * (6 * n + (int(med["n_buckets"]) if med["buckets"] else 2 * n))
+    return 8 * (7 * n + (int(med["n_buckets"]) if med["buckets"] else 2 * n))
 
 
 def _array_shapes(engine: str, n: int) -> dict[str, tuple[int, ...]]:
@@ -312,6 +398,7 @@ def _array_shapes(engine: str, n: int) -> dict[str, tuple[int, ...]]:
         shapes.update(fstate=(fast.FSTATE_LEN,), istate=(fast.ISTATE_LEN,))
     else:
         shapes["istate"] = (1,)
+    shapes["bstate"] = (BSTATE_LEN,)
     return shapes
 
 
@@ -336,23 +423,29 @@ class Simulator:
         seed: integer in ``[0, 2**64)``; thresholds are a pure function of
             ``(seed, spring, reset count)``.
         engine: ``"fast"`` (event-driven, default) or ``"reference"`` (paper transcription).
+        layers: a layered bed (``LayeredBed``, or ``(start, k0)`` pairs): from relative advance ``start``
+            (cells) on, the grains have ``k0`` (docs/model.md, "A layered bed"); ``params.k0`` holds
+            before the first.  ``None`` (default): the uniform medium of ``params``.
 
     Attributes:
         K, v, dt: the controls in force for the next step.
+        layers: the bed (``LayeredBed``; no layers for a uniform medium).
     """
 
-    def __init__(self, params: DragParams, seed: int = 0, engine: str = "fast") -> None:
+    def __init__(self, params: DragParams, seed: int = 0, engine: str = "fast", layers: Any = None) -> None:
         if not isinstance(params, DragParams):
             raise InvalidArgumentError(f"params must be a DragParams; got {type(params).__name__}")
         self.params = params
         self.seed = _check_seed(seed)
         self.engine = _check_engine(engine)
+        self.layers = LayeredBed() if layers is None else LayeredBed.from_pairs(layers)
+        self.layers.check_scene(params)
         self.K, self.v, self.dt = params.K, params.v, params.dt
         check_memory(engine_bytes(params, self.engine),
                      f"a {self.engine} engine for d={params.d}, H={params.H} ({params.n_springs} springs)")
         self._jdepth = params.spring_depths()
         key = np.uint64(seed_key(np.uint64(self.seed)))  # numba returns a Python int
-        self._state = _ENGINE_CLASSES[engine](params, key, self._jdepth)
+        self._state = _ENGINE_CLASSES[engine](params, key, self._jdepth, self.layers)
 
     # ------------------------------------------------------------- observables
     @property
@@ -379,8 +472,32 @@ class Simulator:
 
     @property
     def compression_per_step(self) -> float:
-        """``dU`` under the current controls (eqs. 1-2, or eq. 3 if not ``params.exact``)."""
-        return self.params.compression_per_step(self.K, self.v, self.dt)
+        """``dU`` under the current controls and the current ``k_t`` (eqs. 1-2, or eq. 3 if not ``params.exact``)."""
+        if not self._state.layered:
+            return self.params.compression_per_step(self.K, self.v, self.dt)
+        return float(loading_compression.py_func(self.K, self.v, self.dt, self.k_t, self.params.exact))
+
+    @property
+    def k_t(self) -> float:
+        """The collective stiffness ``sum_n k0(layer_n)*j_n`` now (``params.k_t`` on a uniform bed)."""
+        return self._state.k_t
+
+    @property
+    def position(self) -> float | None:
+        """The medium's advance relative to the cylinder since the start (cells): the position in the bed.
+        Kept on a layered bed only (``None`` on a uniform one, where nothing depends on it)."""
+        return self._state.position if self._state.layered else None
+
+    @property
+    def medium_k0(self) -> float:
+        """The medium now: ``k0`` of the layer at ``position``, the one a spring reset now would join."""
+        if not self._state.layered:
+            return self.params.k0
+        return self.layers.medium_at(self.params, self.position)
+
+    def spring_layers(self) -> np.ndarray:
+        """The layer of each spring (0: the scene's own), shape ``(H, d)``."""
+        return self._state.bed.layer.reshape(self.params.H, self.params.d).copy()
 
     # ----------------------------------------------------------------- advance
     def set_controls(self, *, K: float | None = None, v: float | None = None,
@@ -392,8 +509,13 @@ class Simulator:
             v = check_real("v", v, 0.0, 1e15, low_open=False)
         if dt is not None:
             dt = check_real("dt", dt, 0.0, 1e15, low_open=True)
-        self.params.check_derived(self.K if K is None else K, self.v if v is None else v,
-                                  self.dt if dt is None else dt)
+        controls = (self.K if K is None else K, self.v if v is None else v, self.dt if dt is None else dt)
+        self.params.check_derived(*controls)
+        for i, k0 in enumerate(self.layers.k0):  # every layer's scales at these controls
+            try:
+                self.params.replace(k0=k0).check_derived(*controls)
+            except InvalidArgumentError as err:
+                raise InvalidArgumentError(f"layers: k0[{i}]={k0!r}: {err}") from None
         self.K = self.K if K is None else K
         self.v = self.v if v is None else v
         self.dt = self.dt if dt is None else dt
@@ -438,6 +560,7 @@ class Simulator:
                     np.empty(size, np.int64))
 
         rec = buffers(capacity)
+        self._state.set_motion(self.v, self.dt)
         while True:
             # Bounded work per compiled call, so that Ctrl-C lands between calls (the engines
             # are bit-exact under splitting a run); records go on after the ones written.
@@ -469,6 +592,7 @@ class Simulator:
     def get_state(self) -> dict[str, Any]:
         """A versioned plain mapping (str, numbers and numpy arrays) of the full state."""
         arrays = {name: getattr(self._state, name).copy() for name in self._state.array_specs}
+        arrays.update(self.layers.as_arrays())
         if self.engine == "fast":
             arrays["istate"][fast.I_QUEUE_READY] = 0  # the queue is scratch, not state
         return {"format": STATE_FORMAT, "version": STATE_VERSION, "engine": self.engine,
@@ -482,8 +606,9 @@ class Simulator:
             raise ValueError(f"state must be a dict from Simulator.get_state(); got {type(state).__name__}")
         if state.get("format") != STATE_FORMAT:
             raise ValueError(f"state['format'] must be {STATE_FORMAT!r}; got {state.get('format')!r}")
-        if state.get("version") != STATE_VERSION:
-            raise ValueError(f"state['version'] must be {STATE_VERSION}; got {state.get('version')!r}")
+        version = state.get("version")
+        if version not in (2, STATE_VERSION) or isinstance(version, bool):
+            raise ValueError(f"state['version'] must be 2 or {STATE_VERSION}; got {version!r}")
         for key in ("engine", "seed", "params", "controls", "arrays"):
             if key not in state:
                 raise ValueError(f"state is missing the key {key!r}")
@@ -500,16 +625,27 @@ class Simulator:
             raise ValueError(f"state['params'] is not a valid DragParams mapping: {err}") from None
         engine = _check_engine(state["engine"])
         arrays = state["arrays"]
-        specs = _ENGINE_CLASSES[engine].array_specs
-        if not isinstance(arrays, dict) or set(arrays) != set(specs):
-            raise ValueError(f"state['arrays'] must hold exactly {sorted(specs)}")
+        specs = dict(_ENGINE_CLASSES[engine].array_specs)
+        if not isinstance(arrays, dict):
+            raise ValueError("state['arrays'] must be a dict of arrays")
+        if version == 2:  # saved before beds: a uniform one, every spring in the scene's layer
+            bstate = np.zeros(BSTATE_LEN)
+            bstate[B_K_T] = params.k_t
+            arrays = {"layer": np.zeros(params.n_springs, dtype=np.int64), "bstate": bstate,
+                      **LayeredBed().as_arrays(), **arrays}
+        if set(arrays) != set(specs) | set(LAYER_ARRAYS):
+            raise ValueError(f"state['arrays'] must hold exactly {sorted(set(specs) | set(LAYER_ARRAYS))}")
+        try:
+            layers = LayeredBed.from_arrays({name: arrays[name] for name in LAYER_ARRAYS})
+        except InvalidArgumentError as err:
+            raise ValueError(f"state['arrays']['layer_start'] and ['layer_k0'] are not a valid bed: {err}") from None
         shapes = _array_shapes(engine, params.n_springs)
         for name in specs:  # before allocating anything of size N
             shape = getattr(arrays[name], "shape", None)
             if shape != shapes[name]:
                 raise ValueError(f"state['arrays'][{name!r}] must have shape {shapes[name]} for "
                                  f"d={params.d}, H={params.H}; got {shape}")
-        sim = cls(params, seed=state["seed"], engine=engine)
+        sim = cls(params, seed=state["seed"], engine=engine, layers=layers)
         controls = state["controls"]
         if not isinstance(controls, dict) or set(controls) != {"K", "v", "dt"}:
             raise ValueError("state['controls'] must map exactly K, v and dt")
