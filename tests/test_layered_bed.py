@@ -248,3 +248,40 @@ def test_bad_layers_are_refused_by_name(layers, match):
 def test_a_layer_whose_scales_do_not_fit_the_scene_is_refused():
     with pytest.raises(InvalidArgumentError, match=r"layers: k0\[0\]=1e-300 does not fit the scene"):
         Simulator(SMALL, layers=[(1.0, 1e-300)])
+
+
+# ------------------------------------------------------------ random beds (hypothesis)
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@st.composite
+def random_bed(draw):
+    """A small scene, a holder, and a bed of 1-8 layers with contrasts up to 1e4 and lengths from a tenth of a
+    failure window to many cycles."""
+    params = DragParams.paper(d=draw(st.integers(1, 3)), H=draw(st.integers(2, 30)),
+                              K=10.0 ** draw(st.floats(-1.0, 3.0)), exact=draw(st.booleans()))
+    n_layers = draw(st.integers(1, 8))
+    lengths = [10.0 ** draw(st.floats(-2.0, 1.5)) for _ in range(n_layers)]
+    k0 = [10.0 ** draw(st.floats(-2.0, 2.0)) for _ in range(n_layers)]
+    starts = np.cumsum(lengths).tolist()
+    dt = 10.0 ** draw(st.floats(-3.0, -1.0))
+    return params, list(zip(starts, k0)), dt
+
+
+@settings(deadline=None, max_examples=40, suppress_health_check=[HealthCheck.too_slow])
+@given(random_bed(), st.integers(0, 2**32))
+def test_random_beds_agree_and_their_states_load(scene, seed):
+    params, layers, dt = scene
+    sims = {engine: Simulator(params, seed=seed, engine=engine, layers=layers) for engine in ("reference", "fast")}
+    for K in (params.K, 7.0 * params.K):
+        runs = {engine: sim.advance(1500, K=K, dt=dt, force_every=5) for engine, sim in sims.items()}
+        assert events_of(runs["reference"]) == events_of(runs["fast"])
+        np.testing.assert_allclose(runs["fast"].force, runs["reference"].force, rtol=1e-8, atol=0)
+        for sim in sims.values():  # every state the engines reach is one they accept
+            assert sim.force_exact() == pytest.approx(sim.force, rel=1e-9)
+            clone = Simulator.from_state(sim.get_state())
+            assert clone.force == sim.force and clone.k_t == sim.k_t
+    fast, ref = sims["fast"], sims["reference"]
+    assert fast.position == pytest.approx(ref.position, rel=1e-8)
+    np.testing.assert_array_equal(fast.spring_layers(), ref.spring_layers())
