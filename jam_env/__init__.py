@@ -32,14 +32,15 @@ MAX_EPISODE_STEPS = 1000
 #:   actuator (a virtual anchor, so every ``K`` of the range is reachable at once) whose cylinder must
 #:   stay within a workspace of 12 cells; large avalanches cost by their slip (weight 1e4); the force
 #:   sensor has noise.  The best ``K`` differs by 18x between media, so the agent must probe and read
-#:   the force history.
+#:   the force history.  Velocity control holds the best single constant, ``K = 422`` (docs/agents.md).
 #: * ``JamDragStroke-v0``: the paper's medium (the second release's default): the stop may move at
 #:   most 50 cells, everything counted per unit of relative advance.
 #: * ``JamDragFreeStop-v0``: the first release's task: a free stop, progress counts the medium's own
 #:   advance and the drag is time-averaged, so a controller can lower it by letting the cylinder ride.
 TASK_IDS: dict[str, dict] = {
     "JamDrag-v0": {"medium_prior": {"k0": (0.1, 10.0)}, "K_range": (100.0, 1e4), "stop_stroke": None,
-                   "workspace": 12.0, "reward_weights": {"slip": 1e4}, "sensor_noise": 0.01, "start_action": -1.0},
+                   "workspace": 12.0, "reward_weights": {"slip": 1e4}, "sensor_noise": 0.01, "start_action": -1.0,
+                   "velocity_K": 422.0},
     "JamDragStroke-v0": {},
     "JamDragFreeStop-v0": {"stop_stroke": None, "progress": "medium",
                            "reward_weights": {"force": 1.0, "work": 0.0}},

@@ -1,9 +1,9 @@
 """Scenes the tests share."""
 
+from jam_env import CONTROLS, TASK_IDS
+
 #: A small, quick task scene (40 springs, 8-decision history) for API and vector-env tests.
 SHORT = dict(history_length=8, params={"H": 40})
 
-#: Every registered task id with the controls the API tests play it under (``JamDrag-v0`` holds the
-#: cylinder in a workspace that the scene's own K = 1 of velocity control cannot keep it in).
-TASK_CONTROLS = [("JamDrag-v0", "stiffness"), ("JamDrag-v0", "both"), ("JamDragStroke-v0", "stiffness"),
-                 ("JamDragStroke-v0", "velocity"), ("JamDragStroke-v0", "both"), ("JamDragFreeStop-v0", "stiffness")]
+#: Every registered task id with every control the API tests play it under.
+TASK_CONTROLS = [(task, control) for task in TASK_IDS for control in CONTROLS]

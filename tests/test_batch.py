@@ -69,7 +69,7 @@ def test_controls_from_action_maps_the_ends_of_the_ranges():
     task = config.task_record()[0]
     assert decision.controls_from_action(task, -1.0, -1.0) == pytest.approx((2.0, 0.5))
     assert decision.controls_from_action(task, 1.0, 1.0) == pytest.approx((50.0, 1.5))
-    assert decision.controls_from_action(task, 0.0, 0.0) == pytest.approx((10.0, 1.0))
+    assert decision.controls_from_action(task, 0.0, 0.0) == pytest.approx((10.0, math.sqrt(0.5 * 1.5)))  # log scales
     assert decision.controls_from_action(task, 7.0, -7.0) == pytest.approx((50.0, 0.5))  # clipped
     for control in ("stiffness", "velocity"):
         task = TaskConfig.from_kwargs(control=control).task_record()[0]
@@ -220,7 +220,7 @@ def test_each_history_channel_gets_its_own_feature_of_the_decision(task):
                 "mean_force": observation.normalised_force.py_func(o["mean_force"], config.force_offset,
                                                                    config.force_unit),
                 "K": observation.log_feature.py_func(o["K"], *config.K_range),
-                "v": observation.linear_feature.py_func(o["v"], *config.v_range),
+                "v": observation.log_feature.py_func(o["v"], *config.v_range),
             }
             for c, channel in enumerate(observation.HISTORY_CHANNELS):
                 assert b.hist[e, c, -1] == feature[channel.name], channel.name

@@ -14,7 +14,7 @@ from gymnasium.utils.env_checker import check_env
 from scenes import SHORT, TASK_CONTROLS
 
 import jam_env
-from jam_env import CONTROLS, JamDragEnv
+from jam_env import JamDragEnv
 from jam_env.engine.observation import obs_dim
 
 
@@ -46,13 +46,13 @@ def test_gymnasium_check_env_without_warnings(task, control, render_mode):
         env.close()
 
 
-@pytest.mark.parametrize("control", CONTROLS)
-def test_sb3_check_env_without_warnings(control):
+@pytest.mark.parametrize(("task", "control"), TASK_CONTROLS)
+def test_sb3_check_env_without_warnings(task, control):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        sb3_check_env(JamDragEnv(control=control, **SHORT), warn=True)
+        sb3_check_env(gym.make(task, control=control, **SHORT).unwrapped, warn=True)
 
 
 def test_no_render_work_without_render_mode():

@@ -28,7 +28,7 @@ TASK_BAD: dict[str, list] = {
     "history_length": [None, 2.0, True, "16", 0, -3, 4097],
     "K_range": [None, 5.0, (1.0,), (1.0, 2.0, 3.0), ("1", 2.0), (True, 2.0), (0.0, 1.0), (5.0, 1.0),
                 (1.0, math.inf)],
-    "v_range": [None, 1.0, ("0", 1.0), (-1.0, 1.0), (2.0, 1.0), (0.0, math.nan)],
+    "v_range": [None, 1.0, ("0", 1.0), (-1.0, 1.0), (2.0, 1.0), (0.0, math.nan), (0.0, 2.0)],
     "max_compression_per_step": ["0.1", True, 0.0, -1.0, math.inf],
     "reward_weights": ["work", [("work", 1.0)], {"speed": 1.0}, {"work": "1"}, {"work": math.nan},
                        {"slip": 1e13}],
@@ -41,6 +41,7 @@ TASK_BAD: dict[str, list] = {
                      {"k0": (1e-3, 1e4)}],
     "sensor_noise": [None, "0.1", True, -0.1, math.inf, 1e4],
     "start_action": [None, "0", True, 2.0, -1.5, (0.0, 0.0, 0.0), (), (math.nan,)],
+    "velocity_K": ["422", True, 0.0, -1.0, math.nan, math.inf, 1e13],
 }
 #: The same for every field of ``params`` (a dict of ``DragParams`` overrides); the error names the field.
 PARAMS_BAD: dict[str, list] = {

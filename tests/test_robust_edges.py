@@ -356,7 +356,7 @@ def test_splitting_advance_into_calls_keeps_records_and_forces_exact(monkeypatch
     # the sub-step cap would bind: dU would exceed max_compression_per_step silently
     (dict(params=dict(g1=0.5 + 1e-12)), ["sub-steps", "max_substeps=1000000000", "max_compression_per_step"]),
     (dict(decision_time=1e8), ["sub-steps", "decision_time=100000000.0"]),
-    (dict(control="velocity", v_range=(0.0, 1e9)), ["sub-steps", "v_max=1000000000.0"]),
+    (dict(control="velocity", v_range=(1.0, 1e9)), ["sub-steps", "v_max=1000000000.0"]),
     # affordable sub-steps, but far too many resets per decision
     (dict(decision_time=1e8, max_compression_per_step=1.0), ["estimated to reset", "decision_time"]),
     (dict(history_length=4096, decision_time=1e5),
@@ -364,7 +364,7 @@ def test_splitting_advance_into_calls_keeps_records_and_forces_exact(monkeypatch
     # derived scales that overflow (NaN / -inf rewards before)
     (dict(K_range=(1e-300, 1e12)), ["K_range[1]/K_range[0]"]),
     (dict(params=dict(f0=0.0, g0=0.0, g1=1e-300)), ["largest failure compression"]),
-    (dict(params=dict(v=1e-280, K=1e-20), control="velocity", v_range=(0.0, 1.0)), ["compression per step"]),
+    (dict(params=dict(v=1e-280, K=1e-20), control="velocity", v_range=(0.5, 1.0)), ["compression per step"]),
     (dict(params=dict(v=1e-120), control="velocity"), ["progress term"]),
     (dict(K_range=(1e-80, 1e12), params=dict(K=1e12)), ["slip of a sub-step"]),
     (dict(max_compression_per_step=1e-250), ["burn-in"]),

@@ -59,7 +59,7 @@ from .kernels_common import (
     STATS_LEN,
     loading_compression,
 )
-from .observation import channel_values, linear_feature, log_feature, normalised_force, push_history, write_latest
+from .observation import channel_values, log_feature, normalised_force, push_history, write_latest
 from .reward import N_TERMS, reward_terms
 from .rng import normal_pair
 from .rows import env_rows
@@ -77,7 +77,7 @@ TASK_FIELDS: tuple[tuple, ...] = (
     ("control", np.int64, "0 stiffness, 1 velocity, 2 both (index in task.CONTROLS)"),
     ("K_min", np.float64, "K_range[0]"), ("K_max", np.float64, "K_range[1]"),
     ("v_min", np.float64, "v_range[0]"), ("v_max", np.float64, "v_range[1]"),
-    ("K_fixed", np.float64, "the scene's K, when the action does not set it"),
+    ("K_fixed", np.float64, "the K velocity control holds (TaskConfig.held_K), when the action does not set it"),
     ("v_fixed", np.float64, "the scene's v, when the action does not set it"),
     ("decision_time", np.float64, "time units per decision"),
     ("max_substeps", np.int64, "the most sub-steps of one decision"),
@@ -129,7 +129,8 @@ Decision = namedtuple("Decision", "K v n_sub dU mean_force advance work n_spring
 
 @njit(**INLINE_KERNEL)
 def controls_from_action(task, a0, a1):
-    """``(K, v)`` for actions in [-1, 1] (clipped): K log-linear in K_range, v linear in v_range."""
+    """``(K, v)`` for actions in [-1, 1] (clipped): each on a log scale, ``K`` in K_range, ``v`` in v_range
+    (``v_min > 0``, so every action pulls)."""
     control = task.control
     K = task.K_fixed
     v = task.v_fixed
@@ -138,9 +139,9 @@ def controls_from_action(task, a0, a1):
     if control == CONTROL_STIFFNESS or control == CONTROL_BOTH:
         K = task.K_min * (task.K_max / task.K_min) ** ((a0 + 1.0) / 2.0)
     if control == CONTROL_VELOCITY:
-        v = task.v_min + (task.v_max - task.v_min) * (a0 + 1.0) / 2.0
+        v = task.v_min * (task.v_max / task.v_min) ** ((a0 + 1.0) / 2.0)
     elif control == CONTROL_BOTH:
-        v = task.v_min + (task.v_max - task.v_min) * (a1 + 1.0) / 2.0
+        v = task.v_min * (task.v_max / task.v_min) ** ((a1 + 1.0) / 2.0)
     return K, v
 
 
@@ -260,7 +261,7 @@ def end_decision(task, med, springs, o, stats, n_sub, dU, h, obs_e, terms_e):
     o.cylinder_position += o.cylinder_displacement
     end, mean = sensor_readings(task, springs.key, med.n_springs, springs.istate[fast.I_STEP], force_now, mean_force)
     push_history(task, h, obs_e, channel_values(force=end, mean_force=mean, K=log_feature(K, task.K_min, task.K_max),
-                                                v=linear_feature(v, task.v_min, task.v_max)))
+                                                v=log_feature(v, task.v_min, task.v_max)))
     write_latest(task, o.stop_position, o.cylinder_position, obs_e)
     o.force = force_now
     o.mean_force = mean_force

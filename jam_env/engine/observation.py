@@ -36,7 +36,7 @@ HISTORY_CHANNELS: tuple[Feature, ...] = (
     Feature("mean_force", "force", "the time average of the normalised force over the decision, as the sensor "
                                    "reads it (plus its noise)"),
     Feature("K", "unit", "the stiffness applied in the decision, on the action's log scale"),
-    Feature("v", "unit", "the velocity applied in the decision, on the action's linear scale"),
+    Feature("v", "unit", "the velocity applied in the decision, on the action's log scale"),
 )
 LATEST_FEATURES: tuple[Feature, ...] = (
     Feature("stop", "unit", "the stop's position from home over stop_stroke (0 if the stroke is unlimited)"),
@@ -95,12 +95,6 @@ def normalised_force(force, force_offset, force_unit):
 def log_feature(x, lo, hi):
     """``x`` in ``[lo, hi]`` on a log scale in [-1, 1] (0 if the range is one point)."""
     return 0.0 if hi == lo else min(1.0, max(-1.0, 2.0 * math.log(x / lo) / math.log(hi / lo) - 1.0))
-
-
-@njit(**INLINE_KERNEL)
-def linear_feature(x, lo, hi):
-    """``x`` in ``[lo, hi]`` on a linear scale in [-1, 1] (0 if the range is one point)."""
-    return 0.0 if hi == lo else min(1.0, max(-1.0, 2.0 * (x - lo) / (hi - lo) - 1.0))
 
 
 @njit(**INLINE_KERNEL)

@@ -64,6 +64,10 @@ MAX_PRIOR_RATIO = 1e6
 #: Sub-steps per threshold window of the default resolution of the loading.
 SUBSTEPS_PER_WINDOW = 4000.0
 
+#: Default ``v_range``: the velocity action's log scale spans ``[v_min, v_max]`` with ``v_min > 0``, so
+#: every action pulls; its middle, the neutral action 0, is the paper's ``v = 1`` (exactly: ``0.5*4**0.5``).
+DEFAULT_V_RANGE = (0.5, 2.0)
+
 
 @dataclasses.dataclass(frozen=True)
 class TaskConfig:
@@ -74,7 +78,7 @@ class TaskConfig:
     decision_time: float = 2.0
     history_length: int = 16
     K_range: tuple[float, float] = (1.0, 100.0)
-    v_range: tuple[float, float] = (0.0, 2.0)
+    v_range: tuple[float, float] = DEFAULT_V_RANGE
     max_compression_per_step: float | None = None
     max_substeps: int = 10**9
     reward_weights: tuple[float, ...] = DEFAULT_REWARD_WEIGHTS
@@ -86,6 +90,7 @@ class TaskConfig:
     medium_prior: tuple[tuple[str, float, float], ...] | None = None
     sensor_noise: float = 0.0
     start_action: tuple[float, float] = (0.0, 0.0)
+    velocity_K: float | None = None
 
     # ------------------------------------------------------------------ build
     @classmethod
@@ -94,14 +99,15 @@ class TaskConfig:
                     params: DragParams | dict[str, Any] | None = None,
                     decision_time: float = 2.0, history_length: int = 16,
                     K_range: tuple[float, float] = (1.0, 100.0),
-                    v_range: tuple[float, float] = (0.0, 2.0),
+                    v_range: tuple[float, float] = DEFAULT_V_RANGE,
                     max_compression_per_step: float | None = None,
                     reward_weights: dict[str, float] | None = None,
                     burn_in: float = 3.0, terminate_on_spanning: bool = False,
                     stop_stroke: float | None = DEFAULT_STOP_STROKE,
                     progress: str = "relative", workspace: float | None = None,
                     medium_prior: dict[str, tuple[float, float]] | None = None,
-                    sensor_noise: float = 0.0, start_action: float | tuple[float, float] = 0.0) -> TaskConfig:
+                    sensor_noise: float = 0.0, start_action: float | tuple[float, float] = 0.0,
+                    velocity_K: float | None = None) -> TaskConfig:
         if not isinstance(control, str) or control not in CONTROLS:
             raise InvalidArgumentError(f"control must be one of {CONTROLS}; got {control!r}")
         if not isinstance(scene, str) or scene not in SCENES:
@@ -120,7 +126,7 @@ class TaskConfig:
         decision_time = check_real("decision_time", decision_time, 0.0, 1e12, low_open=True)
         history_length = check_int("history_length", history_length, 1, 4096)
         K_range = check_range("K_range", K_range, 0.0, 1e12, open_low=True)
-        v_range = check_range("v_range", v_range, 0.0, 1e12, open_low=False)
+        v_range = check_range("v_range", v_range, 0.0, 1e12, open_low=True)
         if max_compression_per_step is not None:
             max_compression_per_step = check_real("max_compression_per_step", max_compression_per_step,
                                                    0.0, 1e12, low_open=True)
@@ -146,13 +152,14 @@ class TaskConfig:
         prior = check_prior(medium_prior, base)
         sensor_noise = check_real("sensor_noise", sensor_noise, 0.0, 1e3, low_open=False)
         start = check_start_action(start_action)
+        velocity_K = check_velocity_K(velocity_K, control, K_range)
         return cls(params=base, control=control, decision_time=decision_time,
                    history_length=history_length, K_range=K_range, v_range=v_range,
                    max_compression_per_step=max_compression_per_step,
                    reward_weights=tuple(weights[name] for name in REWARD_TERMS),
                    burn_in=burn_in, terminate_on_spanning=terminate_on_spanning,
                    stop_stroke=stop_stroke, progress=progress, workspace=workspace, medium_prior=prior,
-                   sensor_noise=sensor_noise, start_action=start)
+                   sensor_noise=sensor_noise, start_action=start, velocity_K=velocity_K)
 
     def to_kwargs(self) -> dict[str, Any]:
         """Plain keyword arguments that ``from_kwargs`` turns back into this config."""
@@ -165,7 +172,8 @@ class TaskConfig:
                 "stop_stroke": self.stop_stroke, "progress": self.progress, "workspace": self.workspace,
                 "medium_prior": None if self.medium_prior is None else
                 {name: [lo, hi] for name, lo, hi in self.medium_prior},
-                "sensor_noise": self.sensor_noise, "start_action": list(self.start_action)}
+                "sensor_noise": self.sensor_noise, "start_action": list(self.start_action),
+                "velocity_K": self.velocity_K}
 
     def __post_init__(self) -> None:
         """Refuse settings whose derived scales overflow or whose decisions cannot be honoured
@@ -184,6 +192,13 @@ class TaskConfig:
     def obs_dim(self) -> int:
         """The history channels of ``history_length`` decisions each, then the latest features."""
         return obs_dim(self.history_length)
+
+    @property
+    def held_K(self) -> float:
+        """The ``K`` velocity control holds: ``velocity_K``, or the scene's ``K`` clipped into ``K_range``."""
+        if self.velocity_K is not None:
+            return self.velocity_K
+        return min(self.K_range[1], max(self.K_range[0], self.params.K))
 
     @property
     def force_range(self) -> float:
@@ -299,7 +314,7 @@ class TaskConfig:
         rec = np.zeros(1, dtype=TASK_DTYPE)
         values = {
             "control": CONTROLS.index(self.control), "K_min": self.K_range[0], "K_max": self.K_range[1],
-            "v_min": self.v_range[0], "v_max": self.v_range[1], "K_fixed": p.K, "v_fixed": p.v,
+            "v_min": self.v_range[0], "v_max": self.v_range[1], "K_fixed": self.held_K, "v_fixed": p.v,
             "decision_time": self.decision_time, "max_substeps": self.max_substeps, "burn_in": self.burn_in,
             "start_a0": self.start_action[0], "start_a1": self.start_action[1],
             "force_offset": self.force_offset, "force_unit": self.force_unit,
@@ -347,6 +362,20 @@ def check_prior(prior: Any, base: DragParams) -> tuple[tuple[str, float, float],
     return tuple(out)
 
 
+def check_velocity_K(value: Any, control: str, K_range: tuple[float, float]) -> float | None:
+    """``velocity_K``: None or a stiffness in ``(0, 1e12]``; under ``control="velocity"`` it must lie in
+    ``K_range`` (the range the task's other controls reach).  Other controls set ``K`` and ignore it."""
+    if value is None:
+        return None
+    value = check_real("velocity_K", value, 0.0, 1e12, low_open=True)
+    lo, hi = K_range
+    if control == "velocity" and not lo <= value <= hi:
+        raise InvalidArgumentError(f"velocity_K={value!r} (the K that control='velocity' holds) must lie in "
+                                   f"K_range=[{lo:g}, {hi:g}]; pass one inside it, or velocity_K=None for the "
+                                   f"scene's K clipped into K_range")
+    return value
+
+
 def check_start_action(value: Any) -> tuple[float, float]:
     """``start_action`` as a pair in [-1, 1] (a single number sets both components)."""
     if isinstance(value, (tuple, list)):
@@ -387,7 +416,7 @@ MAX_BURN_IN_STEPS = 2**62
 def control_bounds(config: TaskConfig) -> tuple[float, float, float, float]:
     """``(K_lo, K_hi, v_lo, v_hi)``: the range the actions can reach (the scene's value if fixed)."""
     p = config.params
-    K_lo, K_hi = config.K_range if config.control in ("stiffness", "both") else (p.K, p.K)
+    K_lo, K_hi = config.K_range if config.control in ("stiffness", "both") else (config.held_K, config.held_K)
     v_lo, v_hi = config.v_range if config.control in ("velocity", "both") else (p.v, p.v)
     return K_lo, K_hi, v_lo, v_hi
 
@@ -461,6 +490,8 @@ def check_derived_scales(config: TaskConfig, params: DragParams) -> None:
     check_scale("max_normalised_force", config.max_normalised_force, names)
     check_scale("the slip unit K/force_unit", p.K / unit, f"K={p.K!r}, {names}")
     check_scale("K_range[1]/K_range[0]", K_hi / K_lo, f"K_range={config.K_range!r}", low=1.0, high=MAX_RATIO)
+    check_scale("v_range[1]/v_range[0]", config.v_range[1] / config.v_range[0], f"v_range={config.v_range!r}",
+                low=1.0, high=MAX_RATIO)
     check_scale("the progress term v/v_ref (v_ref: the scene's v, or 1 if 0)", v_hi / config.v_ref,
                 f"v_range={config.v_range!r}, v={p.v!r}", low=0.0, high=MAX_RATIO)
     # The reward's units of length and of work (its progress and work terms divide by them).
@@ -537,15 +568,32 @@ def check_workspace(config: TaskConfig) -> None:
 
     At a constant ``K`` the cylinder sits ``(F - F_home)/K`` from home and ``F`` stays within
     ``[F0, F0 + k_t*(g1-f0)/k0]``, so a workspace of at least ``k_t*(g1-f0)/(k0*K_min)`` is never left
-    by a constant holder; a smaller one could end an episode whatever the agent does.
+    by a constant holder; a smaller one could end an episode whatever the agent does.  ``K_min`` is the
+    softest ``K`` the actions reach: ``K_range[0]``, or under velocity control the ``K`` it holds
+    (``TaskConfig.held_K``).  The message's numbers are rounded up, so that following it works.
     """
     if config.workspace is None:
         return
     K_lo = control_bounds(config)[0]
     p = config.params
-    swing = p.k_t * (p.theta_low + p.theta_span) / K_lo
+    reach = p.k_t * (p.theta_low + p.theta_span)
+    swing = reach / K_lo
     if config.workspace < swing:
+        lever = "velocity_K" if config.control == "velocity" else "K_range[0]"
         raise InvalidArgumentError(
             f"workspace={config.workspace!r} cells cannot hold the scene's stick-slip at the softest holder: the "
-            f"cylinder swings up to k_t*(g1-f0)/(k0*K_min) = {swing:.4g} cells at K_min={K_lo!r}; use a workspace "
-            f"of at least {swing:.4g} or raise K_range[0]")
+            f"cylinder swings up to k_t*(g1-f0)/(k0*K_min) = {swing:.6g} cells at K_min={K_lo!r} ({lever}); use a "
+            f"workspace of at least {round_up(swing):.6g} or raise {lever} to at least "
+            f"{round_up(reach / config.workspace):.6g}")
+
+
+def round_up(x: float, digits: int = 6) -> float:
+    """``x`` rounded up to ``digits`` significant digits, so that a message may advise it: the number it
+    prints with ``:.{digits}g`` is never below ``x``."""
+    if not x > 0 or not math.isfinite(x):
+        return x
+    scale = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    y = math.ceil(x / scale) * scale
+    while float(f"{y:.{digits}g}") < x:  # the product's rounding
+        y += scale
+    return y

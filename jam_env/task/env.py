@@ -93,9 +93,16 @@ class JamDragEnv(gym.Env):
     ``Box(-1, 1, (1,) or (2,), float32)``; out-of-range values are clipped,
     NaN or inf raise ``ValueError``.
 
-    * ``control="stiffness"``: ``K = K_min*(K_max/K_min)**((a+1)/2)`` (log scale), ``v`` fixed.
-    * ``control="velocity"``: ``v = v_min + (v_max-v_min)*(a+1)/2`` (linear), ``K`` fixed.
+    * ``control="stiffness"``: ``K = K_min*(K_max/K_min)**((a+1)/2)`` (log scale), ``v`` the scene's (1).
+    * ``control="velocity"``: ``v = v_min*(v_max/v_min)**((a+1)/2)`` (log scale; ``v_range=(0.5, 2)``
+      by default, ``v_min > 0``, so every action pulls, and the neutral ``a = 0`` is the paper's ``v = 1``);
+      ``K`` is held at ``velocity_K``: ``K = 422`` in ``JamDrag-v0``, the best single constant over its
+      hidden media (docs/agents.md), and elsewhere the scene's ``K`` clipped into ``K_range`` (1 in
+      ``JamDragStroke-v0`` and ``JamDragFreeStop-v0``).
     * ``control="both"``: ``a[0]`` sets ``K`` and ``a[1]`` sets ``v`` as above.
+
+    In the paper's model the velocity only reparametrises time (``v*dt`` is all a step sees), so a
+    faster pull earns more only because a decision covers more distance.
 
     ## Observation Space
 
@@ -106,7 +113,7 @@ class JamDragEnv(gym.Env):
       ``force``, the normalised drag force ``(F - F0)/F_unit`` at the end of the decision
       as the force sensor reads it (``sensor_noise``: Gaussian, in units of ``F_unit``;
       0.01 in ``JamDrag-v0``, 0 otherwise); ``mean_force``, its time average over the
-      decision (also with noise); ``K`` and ``v`` applied, on the action's scales in [-1, 1].
+      decision (also with noise); ``K`` and ``v`` applied, on the action's log scales in [-1, 1].
       ``F0 = f0*d*H(H+1)/2``, ``F_unit = 0.5*(g1-f0)*d*H(H+1)/2``: a sawtooth spans about
       [0, 1], the bounds are ``[0, 2]``; neither depends on ``k0``;
     * ``stop``: the stop's position over ``stop_stroke``, ``cylinder``: the cylinder's over
@@ -148,7 +155,8 @@ class JamDragEnv(gym.Env):
     All springs relaxed with fresh thresholds, then a burn-in that loads them by
     ``burn_in + u`` threshold widths (``u ~ U[0, 1)``, a random sawtooth phase) at the
     start action (``start_action``: the neutral 0 by default, the softest ``K`` in
-    ``JamDrag-v0``), then ``history_length`` decisions at it to fill the history.  Home,
+    ``JamDrag-v0``, and there under ``control="both"`` also the slowest ``v = v_min = 0.5``:
+    with ``v_min > 0`` every start pulls), then ``history_length`` decisions at it to fill the history.  Home,
     for the stop and the cylinder, is where they stand then.  With a ``medium_prior``
     the medium is drawn after the seed key and the phase (``reset(options={"medium":
     {"k0": x}})`` fixes it instead, and the episode is then the fixed-scene env's).
@@ -166,30 +174,39 @@ class JamDragEnv(gym.Env):
     ## Arguments
 
     ``JamDragEnv(control="stiffness", scene="default", params=None, decision_time=2.0,
-    history_length=16, K_range=(1, 100), v_range=(0, 2), max_compression_per_step=None,
+    history_length=16, K_range=(1, 100), v_range=(0.5, 2), max_compression_per_step=None,
     reward_weights=None, burn_in=3.0, terminate_on_spanning=False, stop_stroke=50.0,
     progress="relative", workspace=None, medium_prior=None, sensor_noise=0.0,
-    start_action=0.0, render_mode=None, info_keys=None)``; the registered ids set their own
+    start_action=0.0, velocity_K=None, render_mode=None, info_keys=None)``; the registered ids set their own
     (``jam_env.TASK_IDS``), and ``gym.make`` keywords override them.
 
     * ``scene``: ``"default"`` (``d=1, H=100``, the paper's other parameters) or
       ``"paper_fig2a"``, ``"paper_fig2b"``, ``"paper_fig2c"``, ``"paper_fig3b_soft"``;
     * ``params``: a ``DragParams``, or a dict of overrides of the scene's;
+    * ``K_range``, ``v_range``: ``(low, high)`` of the actions' log scales, ``0 < low <= high``;
     * ``max_compression_per_step``: default ``(g1-g0)/(4000*k0)`` of each medium;
     * ``reward_weights``: a dict with keys from ``jam_env.REWARD_TERMS``;
     * ``stop_stroke``: the stop's half-stroke in cells (``None``: unlimited);
     * ``progress``: ``"relative"`` or ``"medium"``;
     * ``workspace``: the cylinder's half-range in cells (``None``: unlimited); at least
-      ``k_t*(g1-f0)/(k0*K_min)``, the stick-slip of a constant holder at ``K_min``;
+      ``k_t*(g1-f0)/(k0*K_min)``, the stick-slip of a constant holder at ``K_min`` (``K_range[0]``,
+      or under velocity control the ``K`` it holds);
     * ``medium_prior``: ``{"k0": (low, high)}``, log-uniform per episode (``None``: the scene's);
     * ``sensor_noise``: standard deviation of the force readings, in ``F_unit``;
     * ``start_action``: the action of the burn-in and the history fill (a number, or one per axis);
+    * ``velocity_K``: the ``K`` that ``control="velocity"`` holds, inside ``K_range`` (``None``: the
+      scene's ``K`` clipped into ``K_range``); the other controls set ``K`` and ignore it;
     * ``render_mode``: ``None`` or one of ``RENDER_MODES`` (``metadata["render_modes"]`` lists
       those this install serves: ``human`` needs the ``render`` extra);
     * ``info_keys``: the info keys to report (``None``: all of ``INFO_KEYS``; ``[]``: none).
 
     ## Version History
 
+    * v0, fourth release: velocity control works on every id.  The velocity action is on a log scale
+      over ``v_range=(0.5, 2)`` (it was linear over ``(0, 2)``; ``v_min`` must now be above 0), so
+      ``control="both"`` starts pulling; velocity control of ``JamDrag-v0`` holds ``velocity_K = 422``
+      (it held the scene's ``K = 1``, outside ``K_range``, and its workspace refused it).  Stiffness
+      control of every id is unchanged, bit for bit.
     * v0, third release: ``JamDrag-v0`` draws a hidden medium per episode, holds the
       cylinder in a workspace with a virtual anchor, weights the slips 1e4 and adds sensor
       noise; the observation keeps the last decisions' force, mean force, ``K`` and ``v``,
