@@ -98,6 +98,15 @@ def has_prior(env_kwargs: dict[str, Any]) -> bool:
     return task_config(env_kwargs).medium_prior is not None
 
 
+def uses_table(env_kwargs: dict[str, Any]) -> bool:
+    """Whether the baselines come from the constant table (``agents.media``): a medium prior under stiffness
+    control, the table's constants being ``K``.  Under velocity or both controls the task's baselines are a
+    fixed scene's (the grid-swept constant action, the threshold rule, the planner over the action range),
+    played in the same held-out media."""
+    config = task_config(env_kwargs)
+    return config.medium_prior is not None and config.control == "stiffness"
+
+
 def evaluation_media(env_kwargs: dict[str, Any], n_episodes: int) -> tuple[list[float] | None, list[int]]:
     """``(media, strata)`` of the held-out episodes: with a prior, episode ``i`` plays held-out medium
     ``i % EVAL_MEDIA`` (``media_grid`` at ``EVAL_OFFSET``), its stratum; without one, the scene (one stratum)."""
@@ -112,10 +121,11 @@ def tune_baselines(env_kwargs: dict[str, Any], *, tune_episodes: int, verbose: b
     """The baselines' settings, all found on training seeds (and training media).
 
     Every task: the best constant (a grid sweep) and the threshold rule.  A task with a medium prior
-    also gets the constant table (every K of a grid in every training medium), whose best single constant
-    is the best constant, whose ``K*(k_t)`` the clairvoyant constant holds, and the probe rule tuned on it.
+    under stiffness control (``uses_table``) also gets the constant table (every K of a grid in every
+    training medium), whose best single constant is the best constant, whose ``K*(k_t)`` the clairvoyant
+    constant holds, and the probe rule tuned on it.
     """
-    if not has_prior(env_kwargs):
+    if not uses_table(env_kwargs):
         return {"constant": sweep_constant(n_episodes=tune_episodes, seed=TRAIN_SEED, verbose=verbose, **env_kwargs),
                 "rule": tune_threshold_rule(n_episodes=tune_episodes, seed=TRAIN_SEED, verbose=verbose,
                                             **env_kwargs)}
@@ -195,11 +205,12 @@ def oracle_settings(env_kwargs: dict[str, Any], horizon: int | None, n_episodes:
                     levels: int = 3) -> tuple[dict[str, Any] | None, int | None]:
     """The planner's keyword arguments and episode count for a task (``None``: no planner for horizon 0).
 
-    With a medium prior the planner plans about each episode's ``K*`` (levels within 0.1 decade of it, the
-    width of a return peak), over a horizon of 10 decisions by default, on one episode per held-out
-    medium (it is the costliest controller); on a fixed scene, over the action range, horizon 2.
+    With a medium prior under stiffness control (``uses_table``) the planner plans about each episode's
+    ``K*`` (levels within 0.1 decade of it, the width of a return peak), over a horizon of 10 decisions by
+    default, on one episode per held-out medium (it is the costliest controller); otherwise, as on a fixed
+    scene, over the action range, horizon 2.
     """
-    prior = has_prior(env_kwargs)
+    prior = uses_table(env_kwargs)
     if horizon is None:
         horizon = 10 if prior else 2
     if horizon == 0:

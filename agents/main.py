@@ -25,7 +25,6 @@ planner as its baselines (no medium to identify).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -34,7 +33,7 @@ from pathlib import Path
 import jam_env
 
 from .aggregate import stratified_mean_ci
-from .cli import check_out_dir, check_positive, task_env_kwargs, tool_main
+from .cli import check_out_dir, check_positive, task_env_kwargs, tool_main, write_json_atomic, write_text_atomic
 from .evaluate import EVAL_SEED, evaluate, has_prior, markdown_table, oracle_settings, plot_traces, tune_baselines
 from .figures import plot_constant_returns, plot_first_decisions, plot_settled_K
 from .media import ConstantTable
@@ -108,6 +107,17 @@ def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
     return task_env_kwargs(parser, args.task, args.env_kwarg, args.control)
 
 
+def write_results(out: Path, report: dict, tables: list[str], title: str, controls: Sequence[str]) -> None:
+    """``results.json`` and ``results.md`` with every control finished so far, written (atomically) as each
+    finishes, so that a control that fails or is interrupted later loses none of the others' results."""
+    done = list(report["modes"])
+    if len(done) < len(controls):
+        title += (f"Finished {len(done)} of {len(controls)} controls ({', '.join(done)}); "
+                  f"not (yet): {', '.join(c for c in controls if c not in done)}.\n\n")
+    write_json_atomic(out / "results.json", report, indent=2)
+    write_text_atomic(out / "results.md", title + "\n".join(tables))
+
+
 @tool_main("python -m agents.main")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.main", description=__doc__.split("\n\n")[0])
@@ -139,6 +149,10 @@ def main(argv: Sequence[str] | None = None) -> int:
               "task": args.task, "env_kwargs": env_kwargs, "timesteps": timesteps, "seed": args.seed,
               "eval_seed": EVAL_SEED, "smoke": args.smoke, "modes": {}}
     tables = []
+    title = f"# The main job on {args.task}: PPO ({timesteps} steps) against the baselines\n\n"
+    if args.smoke:
+        title += ("A smoke run (`--smoke`): every part of the job on a budget of seconds. Its numbers mean "
+                  "nothing.\n\n")
     for control in args.control:
         kwargs = {**env_kwargs, "control": control}
         print(f"== control={control}: tuning the baselines on training seeds", flush=True)
@@ -160,7 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                            n_episodes=args.episodes, baselines=baselines, oracle=oracle,
                            oracle_episodes=oracle_episodes, verbose=not args.no_progress)
         plot_traces(results, out / f"forces_{control}.png")
-        if has_prior(kwargs):
+        if "table" in baselines:  # a medium prior under stiffness control (evaluate.uses_table)
             table = ConstantTable.from_dict(baselines["table"])
             plot_settled_K(results, table, out / "settled_K.png")
             plot_first_decisions(results, out / "first_decisions.png")
@@ -174,16 +188,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                     + "\n".join(f"- {v}" for v in results["verdict"]) + "\n")
         tables.append(table_md)
         print(table_md, flush=True)
-    report["wall_seconds"] = time.perf_counter() - t0
-    (out / "results.json").write_text(json.dumps(report, indent=2))
-    title = f"# The main job on {args.task}: PPO ({timesteps} steps) against the baselines\n\n"
-    if args.smoke:
-        title += ("A smoke run (`--smoke`): every part of the job on a budget of seconds. Its numbers mean "
-                  "nothing.\n\n")
-    (out / "results.md").write_text(title + "\n".join(tables))
+        report["wall_seconds"] = time.perf_counter() - t0
+        write_results(out, report, tables, title, args.control)
     if len(tables) > 1:  # each was printed as its control finished; together again for a long run
         print("\n".join(tables))
-    figures = "settled_K.png, first_decisions.png, constant_returns.png, " if has_prior(env_kwargs) else ""
+    figures = ("settled_K.png, first_decisions.png, constant_returns.png, "
+               if has_prior(env_kwargs) and "stiffness" in args.control else "")
     print(f"total {report['wall_seconds'] / 60:.1f} min; results in {out}/results.md, results.json, {figures}"
           f"forces_*.png, ppo_*/learning_curve.png")
     return 0

@@ -3,6 +3,7 @@ advice, ``control="both"``'s start, and the velocity as a reparametrisation of t
 
 from __future__ import annotations
 
+import json
 import math
 import re
 
@@ -161,3 +162,62 @@ def test_the_velocity_only_reparametrises_time_in_the_paper_model(engine, K):
     # A different advance per step is a different run (the comparison can fail).
     other = Simulator(params.replace(K=K, v=1.0, dt=1.5), seed=11, engine=engine).advance(6000, force_every=1)
     assert other.force.tobytes() != first.force.tobytes()
+
+
+# ----------------------------------------------------------------------------------------- the agents' tools
+@pytest.mark.parametrize("control", ["stiffness", "velocity", "both"])
+def test_the_baselines_of_the_default_task_suit_each_control(control, monkeypatch):
+    """The constant table is a table of ``K``: only stiffness control tunes on it; velocity and both take the
+    grid-swept constant action (of their own dimension) and the threshold rule, as a fixed scene does."""
+    import agents.evaluate as ev
+
+    class TablePath(Exception):
+        pass
+
+    def table(*args, **kwargs):
+        calls.append("table")
+        raise TablePath  # the table's path is taken: the rest is agents.media's (tested there)
+
+    calls = []
+    monkeypatch.setattr(ev, "constant_table", table)
+    monkeypatch.setattr(ev, "sweep_constant", lambda **k: calls.append(("sweep", k["control"])) or {"action": [0.0]})
+    monkeypatch.setattr(ev, "tune_threshold_rule", lambda **k: calls.append(("rule", k["control"])) or {})
+    kwargs = {**DEFAULT, "control": control}
+    assert ev.uses_table(kwargs) == (control == "stiffness")
+    if control == "stiffness":
+        with pytest.raises(TablePath):
+            ev.tune_baselines(kwargs, tune_episodes=1)
+        assert calls == ["table"]
+        return
+    baselines = ev.tune_baselines(kwargs, tune_episodes=1)
+    assert calls == [("sweep", control), ("rule", control)] and "table" not in baselines
+    oracle, episodes = ev.oracle_settings(kwargs, None, 4)
+    assert oracle["horizon"] == 2 and oracle["levels"] == [-1.0, 0.0, 1.0] and episodes is None  # the action range
+
+
+def test_the_main_job_writes_each_control_as_it_finishes(tmp_path, monkeypatch, capsys):
+    """A control that fails loses none of the results of those before it: results.json and results.md hold
+    them, and say which controls did not finish."""
+    import agents.main as job
+
+    def fake_evaluate(*, control, **_):
+        if control == "velocity":
+            raise ValueError("velocity failed on purpose")
+        return {"control": control, "controllers": {}, "seconds": {}}
+
+    monkeypatch.setattr(job, "tune_baselines", lambda kwargs, **_: {"constant": {}, "rule": {}})
+    monkeypatch.setattr(job, "train", lambda **_: {"interrupted": False})
+    monkeypatch.setattr(job, "oracle_settings", lambda *a: (None, None))
+    monkeypatch.setattr(job, "evaluate", fake_evaluate)
+    monkeypatch.setattr(job, "plot_traces", lambda *a: None)
+    monkeypatch.setattr(job, "markdown_table", lambda results: f"table of {results['control']}\n")
+    monkeypatch.setattr(job, "verdict", lambda results: [])
+    out = tmp_path / "main"
+    with pytest.raises(SystemExit) as exc:
+        job.main(["--smoke", "--no-progress", "--out", str(out), "--control", "stiffness", "velocity", "both"])
+    assert exc.value.code == 2 and "velocity failed on purpose" in capsys.readouterr().err
+    report = json.loads((out / "results.json").read_text())
+    assert list(report["modes"]) == ["stiffness"]
+    text = (out / "results.md").read_text()
+    assert "## Control: stiffness" in text and "table of stiffness" in text
+    assert "Finished 1 of 3 controls (stiffness); not (yet): velocity, both." in text
