@@ -119,10 +119,11 @@ def test_sweep_finds_known_optimum_of_toy_reward():
     assert best["action"] == [1.0]
     assert best["return"] == pytest.approx(2.0 * steps)
     assert np.all(np.diff(best["scores"]) > 0)
-    # Negated, the optimum moves to the other end of the grid (v = 0, return 0).
+    # Negated, the optimum moves to the other end of the grid (the slowest pull, v = v_min > 0).
     kw["reward_weights"] = {"force": 0.0, "slip": 0.0, "size": 0.0, "progress": -1.0, "work": 0.0}
     worst = sweep_constant(n_episodes=2, points=5, max_episode_steps=steps, **kw)
-    assert worst["action"] == [-1.0] and worst["return"] == pytest.approx(0.0)
+    v_min = jam_env.TaskConfig.from_kwargs(**kw).v_range[0]
+    assert worst["action"] == [-1.0] and worst["return"] == pytest.approx(-v_min * steps) and v_min > 0
     # The generic search on a toy function.
     cand, score, _ = grid_search(lambda x: -(x - 0.25) ** 2, list(np.linspace(-1, 1, 9)))
     assert cand == pytest.approx(0.25) and score == pytest.approx(0.0)
