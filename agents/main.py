@@ -16,10 +16,12 @@ On the default task, ``JamDrag-v0``, every episode draws a hidden medium.  The j
    ``ppo_<control>/`` (model, normaliser, checkpoints, ``learning_curve.png``).
 
 A fixed-scene task (``--task JamDragStroke-v0``) runs the same job with the grid-swept constant and the
-planner as its baselines (no medium to identify).
+planner as its baselines (no medium to identify); so do velocity and both controls on the default task (the
+constant table is a table of ``K``).  Each control's results are written as it finishes.
 
     python -m agents.main --out runs/main
     python -m agents.main --smoke          # every part of the job on a budget of seconds (CI)
+    python -m agents.main --smoke --control stiffness velocity both
 """
 
 from __future__ import annotations

@@ -2,10 +2,11 @@
 
 For every ``--control`` it trains PPO once per seed (``--seeds``, in ``--workers``
 parallel processes), tunes the baselines once on training seeds (on a task with a
-hidden medium: the constant table, the clairvoyant constant and the probe rule; the
-threshold rule), plays them and the oracle once, and evaluates everything on the same
-held-out episodes.  Reported per control: each seed's held-out mean return and
-per-distance metrics; the interquartile mean (IQM) of the seeds' returns with a
+hidden medium under stiffness control: the constant table, whose best single ``K`` is
+the best constant, the clairvoyant constant and the probe rule; otherwise the grid-swept
+best constant action; and the threshold rule), plays them and the oracle once, and
+evaluates everything on the same held-out episodes.  Reported per control: each seed's
+held-out mean return and per-distance metrics; the interquartile mean (IQM) of the seeds' returns with a
 bootstrap 95% interval over seeds; the baselines' and oracle's means with intervals
 from a bootstrap within each medium; and each controller's share of the gap between
 the best constant and the clairvoyant constant (PPO's paired by episode over seeds).
@@ -18,6 +19,7 @@ other settings (task, budget, episodes) is refused rather than mixed.
 Writes ``study.json``, ``study.md`` and ``study_<control>.png`` into ``--out``.
 
     python -m agents.study --out runs/study --seeds 5
+    python -m agents.study --out runs/study_velocity --control velocity both --seeds 5
 """
 
 from __future__ import annotations
