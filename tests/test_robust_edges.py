@@ -252,7 +252,9 @@ def test_sigint_lands_within_every_long_call_and_leaves_a_state_that_loads(case,
         state = pickle.load(fh)
     if state is not None:
         env = (JamDragEnv if state["format"] == "jam_env.JamDragEnv" else JamDragVectorEnv).from_state(state)
-        assert env._has_reset == ("reset" not in case)  # an interrupted reset must be done again
+        assert not env._has_reset  # an interrupted reset or step (half run) must be followed by a reset
+        with pytest.raises(RuntimeError, match=r"interrupted .*call reset\(\) first"):
+            env.step(env.action_space.sample())
 
 
 def _episodes(make, n_resets: int = 2, n_steps: int = 40) -> list:

@@ -33,6 +33,9 @@ INFO_KEYS: tuple[str, ...] = (*(name for name, _ in OUT_FIELDS), *(f"avalanche_{
 #: Keys of the info dict returned by ``reset`` (a ``step`` info holds these and more).
 RESET_INFO_KEYS = ("force", "K", "v", *MEDIUM_INFO)
 _SUBSTEPS_AT = INFO_KEYS.index("substeps")
+#: ``step``'s refusal before the first ``reset`` or after an interrupted step or reset (``name``: the class).
+NOT_RESET = ("{name}.step() called before reset(), or after a step or reset that was interrupted (Ctrl-C or an "
+             "error inside it); call reset() first")
 
 
 def check_info_keys(info_keys: Any) -> tuple[str, ...] | None:

@@ -13,6 +13,7 @@ from ..engine.rng import seed_key
 from ..engine.state import check_field, read_env_state
 from ..errors import InvalidArgumentError
 from .common import (
+    NOT_RESET,
     adopt_state,
     check_action,
     check_info_keys,
@@ -39,6 +40,8 @@ def served_render_modes() -> list[str]:
     ``HumanRendering`` wrapper over ``rgb_array`` (which needs pygame).
     """
     return [mode for mode in RENDER_MODES if mode != "human" or has_extra("render")]
+
+
 ENV_STATE_FORMAT = "jam_env.JamDragEnv"
 ENV_STATE_VERSION = 1
 #: The keys of a saved env (``get_state``).
@@ -250,11 +253,21 @@ class JamDragEnv(gym.Env):
         return b.obs[0].copy(), self._only_info_keys(reset_info(b, 0))
 
     def step(self, action):
+        """One decision at ``action``.
+
+        A step cut short inside the compiled step loop (Ctrl-C between the calls of a split decision, or
+        any error there) leaves the decision half run: the env must then be reset, and ``step`` refuses
+        with ``RuntimeError`` until it is (as after an interrupted ``reset``).
+        """
         if not self._has_reset:
-            raise RuntimeError("JamDragEnv.step() called before reset(); call reset() first")
+            raise RuntimeError(NOT_RESET.format(name="JamDragEnv"))
         a = check_action(action, self._action_shape).tolist()
         b = self._batch
-        reward, terminated = b.step_single(a[0], a[1] if len(a) > 1 else 0.0)
+        try:
+            reward, terminated = b.step_single(a[0], a[1] if len(a) > 1 else 0.0)
+        except BaseException:  # the decision is cut short: its engine run, holder and history disagree
+            self._has_reset = False
+            raise
         if self._renderer is not None:
             self._renderer.record(b, 0)
             if self.render_mode == "human":

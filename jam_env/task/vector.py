@@ -19,6 +19,7 @@ from ..errors import InvalidArgumentError
 from ..validation import check_int as _check_int
 from .common import (
     INFO_KEYS,
+    NOT_RESET,
     RESET_INFO_KEYS,
     adopt_state,
     check_action,
@@ -200,21 +201,21 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        try:
-            self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
-        except BaseException:  # Ctrl-C part-way: some sub-environments are half reset; all must be reset again
-            self._has_reset = False
-            self._elapsed[:] = 0
-            self._autoreset[:] = False
-            raise
+        self._run_or_unset(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
         self._elapsed[mask] = 0
         self._autoreset = self._autoreset & ~mask
         self._has_reset = True
         return self._batch.obs.copy(), self._report(np.zeros(self.num_envs, dtype=np.bool_), mask)
 
     def step(self, actions):
+        """One decision of every sub-environment (or its autoreset).
+
+        A step cut short inside the compiled step loop (Ctrl-C between the calls of a split step, or any
+        error there) leaves some decisions half run and others not taken: every sub-environment must then
+        be reset, and ``step`` refuses with ``RuntimeError`` until ``reset()`` (as after an interrupted reset).
+        """
         if not self._has_reset:
-            raise RuntimeError("JamDragVectorEnv.step() called before reset(); call reset() first")
+            raise RuntimeError(NOT_RESET.format(name="JamDragVectorEnv"))
         a = check_action(actions, self._action_shape, name="actions")
         mode = self.autoreset_mode
         if mode == AutoresetMode.NEXT_STEP:
@@ -229,10 +230,10 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         any_reset = bool(resetting.any())
         if any_reset:
             stepped = ~resetting
-            self._run(a, modes(resetting, MODE_RESET, MODE_STEP))
+            self._run_or_unset(a, modes(resetting, MODE_RESET, MODE_STEP))
         else:
             stepped = self._all_envs
-            self._run(a, self._step_modes)
+            self._run_or_unset(a, self._step_modes)
         b = self._batch
         self._elapsed += 1
         if any_reset:
@@ -256,7 +257,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 if not key.startswith("_"):
                     final_info[key] = np.where(done, value, np.zeros_like(value))
                     final_info[f"_{key}"] = done.copy()
-            self._run(self._zero_actions, modes(done, MODE_RESET, MODE_SKIP))
+            self._run_or_unset(self._zero_actions, modes(done, MODE_RESET, MODE_SKIP))
             self._elapsed[done] = 0
             infos = self._report(~done, done)
             infos.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info,
@@ -382,6 +383,18 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             infos[f"_{key}"] = mask.copy()
             infos[key][~mask] = 0
         return infos
+
+    def _run_or_unset(self, actions: np.ndarray, mode: np.ndarray,
+                      fixed_medium: list[tuple[float, ...]] | None = None) -> None:
+        """``_run``; if it is cut short (Ctrl-C part-way, or an error), some sub-environments are half stepped
+        or half reset and the others not: the env must be reset again (``step`` refuses until then)."""
+        try:
+            self._run(actions, mode, fixed_medium)
+        except BaseException:
+            self._has_reset = False
+            self._elapsed[:] = 0
+            self._autoreset[:] = False
+            raise
 
     def _run(self, actions: np.ndarray, mode: np.ndarray, fixed_medium: list[tuple[float, ...]] | None = None) -> None:
         """Run the batch kernel; ``mode[e]`` is ``MODE_SKIP``, ``MODE_STEP`` or ``MODE_RESET``.
