@@ -84,3 +84,89 @@ def test_a_refused_action_leaves_the_env_stepping():
     with pytest.raises(jam_env.InvalidArgumentError):
         env.step(np.array([np.nan]))
     env.step(np.zeros(1))
+
+
+# ----------------------------------------------- item 3: every state the envs make loads
+#: A prior that excludes the scene's own ``k0 = 1``.
+STIFF_PRIOR = {**SHORT, "medium_prior": {"k0": (2.0, 10.0)}}
+
+
+def round_trips(env) -> list:
+    """``env`` through ``pickle``, ``copy.deepcopy`` and ``from_state(get_state())`` (each must load)."""
+    import copy
+    import pickle
+
+    base = env.unwrapped
+    return [pickle.loads(pickle.dumps(env)), copy.deepcopy(env), type(base).from_state(base.get_state())]
+
+
+@pytest.mark.parametrize("make", [
+    lambda: JamDragEnv(**STIFF_PRIOR),
+    lambda: JamDragVectorEnv(2, **STIFF_PRIOR),
+    lambda: __import__("gymnasium").make("JamDrag-v0", **STIFF_PRIOR),
+], ids=["single", "vector", "gym.make"])
+def test_a_prior_that_excludes_the_scene_saves_and_loads_before_and_after_reset(make):
+    """Issue 30, item 3: before the first reset the env held the scene's ``k0 = 1``, outside the prior, and no
+    copy of it loaded (``medium k0=1.0 lies outside the medium prior``)."""
+    env = make()
+    copies = round_trips(env)
+    obs, _ = env.reset(seed=4)
+    for other in copies:
+        assert np.array_equal(other.reset(seed=4)[0], obs)
+    round_trips(env)
+    medium = env.unwrapped._batch.medium_values
+    assert np.all((medium >= 2.0) & (medium <= 10.0))
+
+
+def test_an_empty_medium_option_draws_the_medium():
+    """``reset(options={"medium": {}})`` fixes no field: the medium is drawn from the prior, as without the option
+    (it fixed the scene's ``k0 = 1``, or refused it where the prior excludes it)."""
+    for kwargs in (HIDDEN, STIFF_PRIOR):
+        drawn, empty = JamDragEnv(**kwargs), JamDragEnv(**kwargs)
+        obs, info = drawn.reset(seed=5)
+        obs_empty, info_empty = empty.reset(seed=5, options={"medium": {}})
+        assert info_empty["medium_k0"] == info["medium_k0"] != 1.0
+        assert np.array_equal(obs_empty, obs)
+        venv = JamDragVectorEnv(2, **kwargs)
+        venv.reset(seed=5, options={"medium": {}})
+        assert venv._batch.medium_values[0, 0] == info["medium_k0"]
+
+
+def test_a_time_limit_lowered_mid_episode_saves_and_loads():
+    """``max_episode_steps`` may be lowered between steps (documented): an episode then runs longer than the
+    limit, and its state was refused (``state['elapsed'] must lie in [0, 3]``) while the live env stepped on."""
+    import pickle
+
+    env = JamDragVectorEnv(2, max_episode_steps=20, **SHORT)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.zeros((2, 1)))
+    env.max_episode_steps = 3
+    restored = [pickle.loads(pickle.dumps(env)), JamDragVectorEnv.from_state(env.get_state())]
+    env.set_state(env.get_state())
+    for other in (env, *restored):
+        assert other.max_episode_steps == 3 and list(other._elapsed) == [5, 5]
+    results = [other.step(np.ones((2, 1))) for other in (env, *restored)]
+    for result in results:
+        assert list(result[3]) == [True, True]  # truncated
+        assert all(np.array_equal(a, b) for a, b in zip(result[:4], results[0][:4]))
+
+
+def test_the_sb3_adapter_pickles_after_its_time_limit_is_lowered():
+    """Issue 30, item 3: ``set_attr("max_episode_steps", 5)`` after 10 steps; ``pickle.dumps`` succeeded and
+    ``pickle.loads`` failed."""
+    import pickle
+
+    pytest.importorskip("stable_baselines3")
+    from jam_env.task.sb3 import JamDragSB3VecEnv
+
+    venv = JamDragSB3VecEnv(2, max_episode_steps=50, seed=0, **SHORT)
+    venv.reset()
+    for _ in range(10):
+        venv.step(np.zeros((2, 1)))
+    venv.set_attr("max_episode_steps", 5)
+    restored = pickle.loads(pickle.dumps(venv))
+    obs, rewards, dones, _ = venv.step(np.zeros((2, 1)))
+    obs2, rewards2, dones2, _ = restored.step(np.zeros((2, 1)))
+    assert list(dones) == list(dones2) == [True, True]
+    assert np.array_equal(obs, obs2) and np.array_equal(rewards, rewards2)

@@ -39,7 +39,8 @@ __all__ = ["DragBatch", "batch_step", "batch_step_serial"]
 class DragBatch:
     """Packed state of ``num_envs`` sub-environments of one ``TaskConfig``.
 
-    Every sub-environment starts with the config's scene as its medium; ``set_medium`` changes one.
+    Every sub-environment starts with the config's scene as its medium (``TaskConfig.first_medium``: moved
+    inside the prior if it lies outside); ``set_medium`` changes one.
     """
 
     def __init__(self, config: Any, num_envs: int) -> None:
@@ -63,11 +64,12 @@ class DragBatch:
         self.fbuf = np.zeros((num_envs, f_len))
         self.ibuf = np.zeros((num_envs, i_len), dtype=np.int64)
         self.keys = np.zeros(num_envs, dtype=np.uint64)
-        self.media = np.repeat(scene, num_envs)
-        self.max_du = np.full(num_envs, config.max_compression_for(p))
-        self.medium_values = np.tile(np.asarray(config.medium_values(p), dtype=np.float64), (num_envs, 1))
+        first = config.first_medium()  # the scene, inside the prior
+        self.media = np.repeat(medium_record(first), num_envs)
+        self.max_du = np.full(num_envs, config.max_compression_for(first))
+        self.medium_values = np.tile(np.asarray(config.medium_values(first), dtype=np.float64), (num_envs, 1))
         #: What the infos report of each medium: its ``MEDIUM_FIELDS`` values, then ``k_t``.
-        self.medium_info = np.tile(np.array([*config.medium_values(p), p.k_t]), (num_envs, 1))
+        self.medium_info = np.tile(np.array([*config.medium_values(first), first.k_t]), (num_envs, 1))
         self.hist = np.zeros((num_envs, N_CHANNELS, config.history_length))
         self.obs = np.zeros((num_envs, config.obs_dim), dtype=np.float32)
         self.terms = np.zeros((num_envs, N_TERMS))

@@ -157,7 +157,8 @@ def check_options(options: Any, allowed: tuple[str, ...] = ()) -> dict[str, Any]
 def medium_option(config: TaskConfig, options: dict[str, Any], num_envs: int | None = None) -> Any:
     """The medium that ``options["medium"]`` (``{field: value}``) fixes for a reset, or None.
 
-    Fields left out keep the scene's value.  For the vector env (``num_envs`` given) a value may
+    Fields left out keep the scene's value; an empty ``{}`` fixes nothing (None: the medium is drawn as
+    without the option).  For the vector env (``num_envs`` given) a value may
     also be an array of one value per sub-environment; the result is then a list of one medium
     per sub-environment.  ``InvalidArgumentError`` for an unknown field, a wrong shape or a value
     outside the prior; nothing is changed before every value is checked.
@@ -171,6 +172,8 @@ def medium_option(config: TaskConfig, options: dict[str, Any], num_envs: int | N
     unknown = set(medium) - set(MEDIUM_FIELDS)
     if unknown:
         raise InvalidArgumentError(f"options['medium'] has unknown fields {sorted(unknown)}; allowed: {MEDIUM_FIELDS}")
+    if not medium:
+        return None
     n = 1 if num_envs is None else num_envs
     columns = {name: np.full(n, value) for name, value in zip(MEDIUM_FIELDS, config.medium_values(config.params))}
     per_env = False

@@ -273,6 +273,16 @@ class TaskConfig:
             out[name] = (lo, hi)
         return out
 
+    def first_medium(self) -> DragParams:
+        """The medium a sub-environment holds before its first reset: the scene, each field drawn by the prior
+        moved to the nearest bound of the prior if the scene's value lies outside it (a reset draws its own
+        medium, so this one is never stepped; it only keeps a new env's state inside the prior, where a saved
+        state's media must lie)."""
+        bounds = self.prior_bounds()
+        values = [min(max(value, bounds[name][0]), bounds[name][1])
+                  for name, value in zip(MEDIUM_FIELDS, self.medium_values(self.params))]
+        return self.medium_params(values)
+
     def draw_medium(self, rng: np.random.Generator) -> tuple[float, ...] | None:
         """A medium drawn from the prior (log-uniform per field) with ``rng``; None without a prior
         (nothing is drawn, so the env's random stream is that of the fixed scene)."""

@@ -315,9 +315,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             if not isinstance(value, np.ndarray) or value.shape != (n,) or value.dtype != dtype:
                 raise ValueError(f"state[{name!r}] must be a {np.dtype(dtype)} array of shape ({n},)")
             flags[name] = value.copy()
-        limit = MAX_COUNTER if settings["max_episode_steps"] is None else settings["max_episode_steps"]
-        if np.any(flags["elapsed"] < 0) or np.any(flags["elapsed"] > limit):
-            raise ValueError(f"state['elapsed'] must lie in [0, {limit}] (max_episode_steps)")
+        # Not bounded by max_episode_steps: a limit lowered mid-episode leaves longer episodes, which truncate
+        if np.any(flags["elapsed"] < 0) or np.any(flags["elapsed"] > MAX_COUNTER):
+            raise ValueError(f"state['elapsed'] must lie in [0, {MAX_COUNTER}]")
         if not has_reset and (flags["elapsed"].any() or flags["autoreset"].any()):
             raise ValueError("state['elapsed'] and state['autoreset'] must be 0 and False before the first reset")
         if settings["autoreset_mode"] == AutoresetMode.SAME_STEP and flags["autoreset"].any():
