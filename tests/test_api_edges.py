@@ -192,7 +192,7 @@ def test_corrupt_env_arrays_are_refused(corrupt, fragment):
         JamDragEnv.from_state(state)
 
 
-@pytest.mark.parametrize("elapsed", [-1, np.iinfo(np.int64).max, 6])
+@pytest.mark.parametrize("elapsed", [-1, np.iinfo(np.int64).max])  # not 6 > 5: a limit lowered mid-episode
 def test_vector_elapsed_counter_is_checked(elapsed):
     venv = JamDragVectorEnv(2, max_episode_steps=5, **SHORT)
     venv.reset(seed=0)
