@@ -78,6 +78,19 @@ def test_an_interrupted_step_is_never_continued_with_broken_physics(vector, inte
     assert refused == 1  # the first step after the interrupt, then never again
 
 
+def test_an_env_whose_step_was_interrupted_saves_and_loads_and_must_be_reset(interrupting):
+    env = JamDragVectorEnv(2, parallel=False, **HIDDEN)
+    env.reset(seed=0)
+    interrupting.append(True)
+    with pytest.raises(KeyboardInterrupt):
+        env.step(np.ones((2, 1)))
+    for other in round_trips(env):
+        with pytest.raises(RuntimeError, match="interrupted"):
+            other.step(np.ones((2, 1)))
+        other.reset(seed=0)
+        other.step(np.ones((2, 1)))
+
+
 def test_a_refused_action_leaves_the_env_stepping():
     env = JamDragEnv(**SHORT)
     env.reset(seed=0)
@@ -170,3 +183,36 @@ def test_the_sb3_adapter_pickles_after_its_time_limit_is_lowered():
     obs2, rewards2, dones2, _ = restored.step(np.zeros((2, 1)))
     assert list(dones) == list(dones2) == [True, True]
     assert np.array_equal(obs, obs2) and np.array_equal(rewards, rewards2)
+
+
+# ----------------------------------------------- item 2: the checks refuse no genuine state
+@pytest.mark.parametrize("kwargs", [
+    {**jam_env.TASK_IDS["JamDrag-v0"], "history_length": 4, "params": {"H": 30}},  # noise, prior, workspace ends
+    {**jam_env.TASK_IDS["JamDragFreeStop-v0"], "history_length": 4, "params": {"H": 30}},
+    dict(control="both", params={"d": 2, "H": 30}, history_length=4),
+    dict(control="velocity", params={"H": 30}, history_length=3),
+    dict(params={"g0": 0.7, "g1": 0.7, "H": 30}, history_length=3),  # heap queue, every avalanche spans
+    dict(terminate_on_spanning=True, params={"H": 20}, burn_in=0.0),
+    dict(K_range=(1e-3, 1e3), v_range=(0.0, 50.0), control="both", params={"H": 20}, history_length=2,
+         stop_stroke=None),
+    dict(params={"H": 20, "exact": False}, history_length=2),
+])
+def test_every_state_a_decision_reaches_passes_the_consistency_checks(kwargs):
+    """The observation, history, statistics, terms, reward and end of every state reached by random decisions
+    (extreme stiffnesses, spanning avalanches, terminations, sensor noise, both loading laws) load again."""
+    rng = np.random.default_rng(0)
+    env = JamDragEnv(**kwargs)
+    for episode in range(2):
+        env.reset(seed=episode)
+        JamDragEnv.from_state(env.get_state())
+        for _ in range(30):
+            action = rng.choice([-1.0, 1.0, rng.uniform(-1.0, 1.0)], size=env.action_space.shape)
+            terminated = env.step(action)[2]
+            JamDragEnv.from_state(env.get_state())
+            if terminated:
+                break
+    venv = JamDragVectorEnv(3, max_episode_steps=10, **kwargs)
+    venv.reset(seed=1)
+    for _ in range(20):
+        venv.step(rng.uniform(-1.0, 1.0, venv.action_space.shape))
+        JamDragVectorEnv.from_state(venv.get_state())

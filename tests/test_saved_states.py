@@ -73,6 +73,17 @@ def delitem(*path):
     return corrupt
 
 
+def tamper_history(e, channel, entries, value):
+    """Set entries of a history channel and, clipped, the observation's (the two then agree)."""
+    def corrupt(s):
+        arrays = s["batch"]["arrays"]
+        hist, obs = arrays["hist"], arrays["obs"]
+        hist[e, channel, entries] = value
+        L = hist.shape[2]
+        obs[e, channel * L:(channel + 1) * L] = np.clip(hist[e, channel], 0.0, 2.0 if channel < 2 else 1.0)
+    return corrupt
+
+
 def same(corruption, e):
     """A corruption that touches no particular sub-environment."""
     return corruption
@@ -115,6 +126,29 @@ SHARED = [
                                                                 "must lie in the observation space"),
     (lambda e: setitem("batch", "arrays", "hist", (e, 2, 0), 2.0), r"the K and v channels must lie in \[-1, 1\]"),
     (lambda e: setitem("batch", "arrays", "keys", e, np.uint64(12345)), "theta does not match the draws"),
+    # issue 30, item 2: states that contradict themselves, or hold what no decision reaches
+    (lambda e: setitem("batch", "arrays", "obs", (e, slice(4, 8)), 1.9),
+     r"obs'\], sub-environment {e}: the observation must be the history clipped .*\['force'\] differ at entries "
+     r"\[4, 5, 6, 7\]"),
+    (lambda e: setitem("batch", "arrays", "obs", (e, slice(24, 32)), 1.0), r"obs'\], sub-environment {e}.*\['v'\]"),
+    (lambda e: setitem("batch", "arrays", "obs", (e, -2), 0.7), r"obs'\], sub-environment {e}.*\['stop'\]"),
+    (lambda e: tamper_history(e, 0, slice(7, 8), 1.9), r"hist'\], sub-environment {e}: the force channel's newest "
+                                                       r"entry must be the decision's force"),
+    (lambda e: tamper_history(e, 3, slice(0, 7), 1.0), r"hist'\], sub-environment {e}: the v channel must be "
+                                                       r"constant: the action does not set v"),
+    (lambda e: tamper_history(e, 0, slice(0, 1), 1e300), r"hist'\], sub-environment {e}: the force channels "
+                                                         r"\['force', 'mean_force'\] must lie in"),
+    (lambda e: setitem("batch", "arrays", "rewards", e, 1e308), r"rewards'\], sub-environment {e}: the reward must "
+                                                                r"be the weighted sum of the terms"),
+    (lambda e: setitem("batch", "arrays", "terms", (e, 3), 1e6), r"terms'\], sub-environment {e}: the progress "
+                                                                 r"term must be the decision's"),
+    (lambda e: out(e, "force", 1e300), r"out'\], sub-environment {e}: force must lie in"),
+    (lambda e: out(e, "mean_force", 0.0), r"out'\], sub-environment {e}: mean_force must lie in"),
+    (lambda e: out(e, "relative_advance", 1e6), r"out'\], sub-environment {e}: relative_advance must lie in"),
+    (lambda e: stat(e, "slip_max", 1e6), r"out'\], sub-environment {e}: the statistic slip_max must lie in"),
+    (lambda e: stat(e, "resets", 1e12), r"out'\], sub-environment {e}: the statistic resets must lie in"),
+    (lambda e: setitem("batch", "arrays", "terminated", e, True), r"terminated'\], sub-environment {e}: an episode "
+                                                                  r"ends only when the cylinder leaves the workspace"),
 ]
 SINGLE_ONLY = [
     (setitem("np_random", None), r"state\['np_random'\] and state\['np_random_seed'\] must both be None"),
@@ -194,3 +228,34 @@ def test_vector_set_state_takes_its_own_states_and_refuses_another_configuration
         with pytest.raises(ValueError, match="from_state"):
             env.set_state(other.get_state())
     assert snapshot(env) == before
+
+
+@pytest.mark.parametrize("make", [single, vector])
+def test_a_round_trip_gives_the_same_state(make):
+    """Issue 30, item 2: ``get_state -> set_state -> get_state`` changed the failure queue's ready flag (1 to 0),
+    so a saved state compared unequal after a round trip although the trajectories agreed."""
+    import pickle
+
+    env, _ = make()
+    before = snapshot(env)
+    env.set_state(env.get_state())
+    assert snapshot(env) == before
+    assert snapshot(pickle.loads(pickle.dumps(env))) == before
+    restored = type(env).from_state(env.get_state())
+    for other in (env, restored):
+        other.step(np.ones(env.action_space.shape))
+    assert snapshot(restored) == snapshot(env)
+
+
+@pytest.mark.parametrize("make", [single, vector])
+def test_a_state_saved_with_the_queue_marked_ready_loads(make):
+    """States saved before the round trip was made exact (the previous release's) hold the failure queue's ready
+    flag at 1: they load and continue as the env does."""
+    env, _ = make()
+    state = env.get_state()
+    batch = env._batch
+    state["batch"]["arrays"]["ibuf"][:, batch.int_layout.istate + jam_env.engine.fast.I_QUEUE_READY] = 1
+    restored = type(env).from_state(state)
+    for other in (env, restored):
+        other.step(np.ones(env.action_space.shape))
+    assert snapshot(restored) == snapshot(env)

@@ -84,6 +84,11 @@ def normal_pair(key: np.uint64, n: np.int64, r: np.int64) -> tuple[float, float]
     return radius * math.cos(angle), radius * math.sin(angle)
 
 
+#: The largest magnitude a ``normal_pair`` draw reaches: ``sqrt(-2 log u)`` at the smallest ``counter_uniform``,
+#: ``0.5/2**53`` (about 8.65): what bounds the sensor's noise in a saved history.
+NORMAL_MAX = math.sqrt(-2.0 * math.log(0.5 / 2.0**53))
+
+
 @njit(**ALLOC_KERNEL)  # allocates its result: keeps reference counting
 def threshold_draws(key: np.uint64, rcount: np.ndarray, low: np.ndarray, span: np.ndarray) -> np.ndarray:
     """Every spring's current threshold, ``threshold_draw(key, n, rcount[n], low[n], span[n])``."""
