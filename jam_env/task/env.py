@@ -232,8 +232,9 @@ class JamDragEnv(gym.Env):
         """Start an episode.
 
         ``options`` may hold ``"medium"``: ``{field: value}`` fixes this episode's medium (inside the
-        prior; e.g. ``{"medium": {"k0": 1.0}}``) instead of drawing it.  With a medium fixed, the
-        episode is the one the fixed-scene env of that medium plays from the same seed.
+        prior; e.g. ``{"medium": {"k0": 1.0}}``) instead of drawing it (``{}`` fixes nothing: the medium
+        is drawn).  With a medium fixed, the episode is the one the fixed-scene env of that medium plays
+        from the same seed.
         """
         seed = check_seed(seed)
         options = check_options(options, ("medium",))

@@ -72,7 +72,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
     ``make_vec(num_envs=1)`` and ``make`` give identical trajectories.  With a
     ``medium_prior`` each sub-environment draws its own medium at each of its resets;
     ``reset(options={"medium": {"k0": x}})`` fixes it for every sub-environment, and
-    ``{"k0": array}`` (one value per sub-environment) for each, within the prior.
+    ``{"k0": array}`` (one value per sub-environment) for each, within the prior (``{}`` fixes nothing).
     ``reset(options={"reset_mask": mask})`` resets only the masked sub-environments.
 
     Args:
