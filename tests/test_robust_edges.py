@@ -192,6 +192,10 @@ def test_sigint_during_env_steps_lands_fast_and_leaves_a_valid_state(tmp_path):
     assert latency < 20.0  # a decision is bounded up front (MAX_RESETS_PER_DECISION); generous under load
     with open(state_file, "rb") as fh:
         restored = JamDragEnv.from_state(pickle.load(fh))
+    if not restored._has_reset:  # the signal landed inside a decision, cut short: the env is to be reset
+        with pytest.raises(RuntimeError, match="interrupted"):
+            restored.step(np.zeros(1, dtype=np.float32))
+        restored.reset(seed=0)
     restored.step(np.zeros(1, dtype=np.float32))
 
 
