@@ -91,6 +91,25 @@ def test_an_env_whose_step_was_interrupted_saves_and_loads_and_must_be_reset(int
         other.step(np.ones((2, 1)))
 
 
+def test_a_partial_reset_needs_episodes_to_keep(interrupting):
+    """A ``reset_mask`` that leaves sub-environments out is refused where they have no episode to go on with:
+    before the first reset (their state could not be saved, and a step divided by ``K = 0``) and after an
+    interrupted step (their decisions half run)."""
+    env = JamDragVectorEnv(2, parallel=False, **HIDDEN)
+    partial = {"reset_mask": np.array([True, False])}
+    with pytest.raises(jam_env.InvalidArgumentError, match=r"options\['reset_mask'\] must select every"):
+        env.reset(seed=0, options=partial)
+    env.reset(seed=0)
+    env.reset(options=partial)  # with episodes to keep: fine
+    interrupting.append(True)
+    with pytest.raises(KeyboardInterrupt):
+        env.step(np.ones((2, 1)))
+    with pytest.raises(jam_env.InvalidArgumentError, match=r"options\['reset_mask'\] must select every"):
+        env.reset(options=partial)
+    env.reset(seed=1)
+    JamDragVectorEnv.from_state(env.get_state()).step(np.ones((2, 1)))
+
+
 def test_a_refused_action_leaves_the_env_stepping():
     env = JamDragEnv(**SHORT)
     env.reset(seed=0)

@@ -182,7 +182,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        """Reset all sub-environments, or those in ``options["reset_mask"]`` (a bool array).
+        """Reset all sub-environments, or those in ``options["reset_mask"]`` (a bool array; all of them
+        before the first reset and after an interrupted step or reset, when no sub-environment has an episode
+        to go on with).
 
         Every argument is checked before anything changes (``ValueError`` naming it).
         """
@@ -197,6 +199,10 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             if mask.shape != (self.num_envs,):
                 raise InvalidArgumentError(f"options['reset_mask'] must have shape ({self.num_envs},); got "
                                            f"{mask.shape}")
+            if not self._has_reset and not mask.all():  # the others have no episode to go on with
+                raise InvalidArgumentError(f"options['reset_mask'] must select every sub-environment before the "
+                                           f"first reset and after an interrupted step or reset; got "
+                                           f"{mask.tolist()}")
         seeds = self._check_seeds(seed)
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
