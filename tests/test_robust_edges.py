@@ -192,6 +192,10 @@ def test_sigint_during_env_steps_lands_fast_and_leaves_a_valid_state(tmp_path):
     assert latency < 20.0  # a decision is bounded up front (MAX_RESETS_PER_DECISION); generous under load
     with open(state_file, "rb") as fh:
         restored = JamDragEnv.from_state(pickle.load(fh))
+    if not restored._has_reset:  # the signal landed inside a decision, cut short: the env is to be reset
+        with pytest.raises(RuntimeError, match="interrupted"):
+            restored.step(np.zeros(1, dtype=np.float32))
+        restored.reset(seed=0)
     restored.step(np.zeros(1, dtype=np.float32))
 
 
@@ -252,7 +256,9 @@ def test_sigint_lands_within_every_long_call_and_leaves_a_state_that_loads(case,
         state = pickle.load(fh)
     if state is not None:
         env = (JamDragEnv if state["format"] == "jam_env.JamDragEnv" else JamDragVectorEnv).from_state(state)
-        assert env._has_reset == ("reset" not in case)  # an interrupted reset must be done again
+        assert not env._has_reset  # an interrupted reset or step (half run) must be followed by a reset
+        with pytest.raises(RuntimeError, match=r"interrupted .*call reset\(\) first"):
+            env.step(env.action_space.sample())
 
 
 def _episodes(make, n_resets: int = 2, n_steps: int = 40) -> list:
