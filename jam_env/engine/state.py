@@ -26,7 +26,6 @@ from .observation import (
     LATEST_FEATURES,
     bounded_feature,
     feature_bounds,
-    linear_feature,
     log_feature,
     normalised_force,
 )
@@ -267,7 +266,7 @@ HISTORY_SOURCES: dict[str, tuple[str, Any, tuple[int, ...] | None]] = {
     "force": ("force", lambda t, x: normalised_force.py_func(x, t.force_offset, t.force_unit), None),
     "mean_force": ("mean_force", lambda t, x: normalised_force.py_func(x, t.force_offset, t.force_unit), None),
     "K": ("K", lambda t, x: log_feature.py_func(x, t.K_min, t.K_max), (CONTROL_STIFFNESS, CONTROL_BOTH)),
-    "v": ("v", lambda t, x: linear_feature.py_func(x, t.v_min, t.v_max), (CONTROL_VELOCITY, CONTROL_BOTH)),
+    "v": ("v", lambda t, x: log_feature.py_func(x, t.v_min, t.v_max), (CONTROL_VELOCITY, CONTROL_BOTH)),
 }
 #: Each latest feature of the observation: the ``out`` field it shows and the task record's bound it is divided by.
 LATEST_SOURCES: dict[str, tuple[str, str]] = {"stop": ("stop_position", "stop_stroke"),
