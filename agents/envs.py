@@ -59,7 +59,7 @@ def make_vec_env(n_envs: int, seed: int, env_kwargs: dict[str, Any], normalize: 
 
     from jam_env.task.sb3 import JamDragSB3VecEnv
 
-    venv = JamDragSB3VecEnv(n_envs, seed=seed, **env_kwargs)
+    venv = JamDragSB3VecEnv(n_envs, seed=seed, env_id=None, **env_kwargs)  # env_kwargs: a task's whole settings
     timed = TimedVecEnv.wrap(venv)
     venv = VecMonitor(timed)
     if normalize is not None:

@@ -83,7 +83,7 @@ def train_rate(algo: str, threads: int, steps: int, task: str) -> dict[str, floa
 def raw_env_rate(num_envs: int, task: str, steps: int = 2000) -> float:
     from jam_env.task.sb3 import JamDragSB3VecEnv
 
-    venv = JamDragSB3VecEnv(num_envs, seed=0, **jam_env.TASK_IDS[task])
+    venv = JamDragSB3VecEnv(num_envs, seed=0, env_id=task)
     venv.reset()
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (steps + 30, num_envs, venv.action_space.shape[0])).astype(np.float32)

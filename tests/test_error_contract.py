@@ -178,8 +178,11 @@ def test_the_sb3_adapter_refuses_bad_arguments_by_name():
         refused(build, name)
     adapter = JamDragSB3VecEnv(2, **SHORT)
     refused(lambda: adapter.seed(-3), "seed")
-    adapter.set_options({"medium": {"k0": 1.0}})
-    refused(adapter.reset, "reset options")
+    adapter.set_options({"medium": {"k0": 1e3}})  # a medium is an option, but one inside the prior
+    refused(adapter.reset, "k0")
+    adapter.set_options({"colour": 1})
+    refused(adapter.reset, "set_options")
+    refused(lambda: JamDragSB3VecEnv(2, env_id="CartPole-v1"), "env_id")
 
 
 def test_a_name_is_matched_as_a_token_not_as_a_letter_inside_a_word():

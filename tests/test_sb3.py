@@ -171,3 +171,76 @@ def test_an_index_out_of_range_is_refused_by_name_and_changes_nothing():
     assert adapter.get_attr("force", indices=[-1]) == dummy.get_attr("force", indices=[-1])
     np.testing.assert_array_equal(adapter.env_method("compression", indices=-3)[0],
                                   adapter.env_method("compression", indices=np.int64(0))[0])
+
+
+def test_the_default_adapter_is_jam_drag_v0_as_dummy_vec_env_of_gym_make_gives_it():
+    """``JamDragSB3VecEnv(8, seed=0)`` built the class defaults (``JamDragStroke-v0``'s settings: ``K_range=(1,
+    100)``, slip weight 25, a 50-cell stroke, no hidden medium) where its docstring promised the trajectories of
+    ``DummyVecEnv`` of ``gym.make("JamDrag-v0")``; now it builds the registered id, keywords on top."""
+    n = 8
+    adapter = JamDragSB3VecEnv(n, seed=0)
+    dummy = DummyVecEnv([lambda: gym.make("JamDrag-v0")] * n)
+    dummy.seed(0)
+    assert adapter.venv.config == dummy.envs[0].unwrapped.config
+    assert adapter.venv.max_episode_steps == dummy.envs[0].spec.max_episode_steps
+    np.testing.assert_array_equal(adapter.reset(), dummy.reset())
+    assert adapter.reset_infos == dummy.reset_infos
+    rng = np.random.default_rng(2)
+    for _ in range(4):
+        actions = rng.uniform(-1, 1, size=(n, 1)).astype(np.float32)
+        obs_a, rew_a, _, _ = adapter.step(actions)
+        obs_d, rew_d, _, _ = dummy.step(actions)
+        np.testing.assert_array_equal(obs_a, obs_d)
+        np.testing.assert_array_equal(rew_a, rew_d)
+
+
+def test_env_id_and_keywords_on_top_build_the_task_gym_make_builds():
+    adapter = JamDragSB3VecEnv(2, seed=0, env_id="JamDragStroke-v0", control="velocity", **SHORT)
+    single = gym.make("JamDragStroke-v0", control="velocity", **SHORT)
+    assert adapter.venv.config == single.unwrapped.config
+    assert JamDragSB3VecEnv(2, env_id=None, **SHORT).venv.config == jam_env.JamDragEnv(**SHORT).config
+    v0 = JamDragSB3VecEnv(2, reward_weights={"slip": 5.0}, **SHORT).venv.config  # replaces the registered dict
+    assert v0 == gym.make("JamDrag-v0", reward_weights={"slip": 5.0}, **SHORT).unwrapped.config
+    from gymnasium.error import NameNotFound
+
+    from jam_env import InvalidArgumentError
+
+    with pytest.raises(NameNotFound):
+        JamDragSB3VecEnv(2, env_id="JamDarg-v0")
+    for bad in ("CartPole-v1", 3):
+        with pytest.raises(InvalidArgumentError, match="env_id must be None or"):
+            JamDragSB3VecEnv(2, env_id=bad)
+
+
+def test_reset_options_fix_the_medium_as_for_dummy_vec_env():
+    """``set_options({"medium": ...})`` and ``env_method("reset", options={"medium": ...})`` were refused; now
+    each sub-environment takes them as ``JamDragEnv.reset`` does, and gives ``DummyVecEnv``'s results."""
+    from jam_env import InvalidArgumentError
+
+    adapter, dummy = make_pair()
+    for venv in (adapter, dummy):
+        venv.set_options({"medium": {"k0": 2.0}})
+    np.testing.assert_array_equal(adapter.reset(), dummy.reset())
+    assert adapter.reset_infos == dummy.reset_infos
+    assert [info["medium_k0"] for info in adapter.reset_infos] == [2.0] * N_ENVS
+    for venv in (adapter, dummy):  # one medium per sub-environment; the middle one draws from the prior
+        venv.set_options([{"medium": {"k0": 0.5}}, {}, {"medium": {"k0": 5.0}}])
+    np.testing.assert_array_equal(adapter.reset(), dummy.reset())
+    assert adapter.reset_infos == dummy.reset_infos
+    assert adapter.reset_infos[0]["medium_k0"] == 0.5 and adapter.reset_infos[2]["medium_k0"] == 5.0
+    out_a = adapter.env_method("reset", indices=[1], options={"medium": {"k0": 3.0}})
+    out_d = dummy.env_method("reset", indices=[1], options={"medium": {"k0": 3.0}})
+    np.testing.assert_array_equal(out_a[0][0], out_d[0][0])
+    assert out_a[0][1] == out_d[0][1] and out_a[0][1]["medium_k0"] == 3.0
+    rng = np.random.default_rng(4)
+    for _ in range(2 * MAX_STEPS):  # autoresets draw from the prior again, as DummyVecEnv's do
+        assert_same_step(adapter, dummy, rng.uniform(-1, 1, size=(N_ENVS, 1)).astype(np.float32))
+    before = adapter.venv._batch.obs.copy()
+    for bad, fragment in (({"medium": {"k0": 1e3}}, "k0"), ({"medium": {"k0": [1.0, 1.0, 1.0]}}, "real number"),
+                          ({"colour": 1}, "unknown keys"), ({"reset_mask": np.ones(3, bool)}, "unknown keys")):
+        adapter.set_options(bad)
+        with pytest.raises(InvalidArgumentError, match=fragment):
+            adapter.reset()
+        with pytest.raises(InvalidArgumentError, match=fragment):
+            adapter.env_method("reset", indices=[0], options=bad)
+    np.testing.assert_array_equal(adapter.venv._batch.obs, before)  # refused before anything changed

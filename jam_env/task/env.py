@@ -170,7 +170,9 @@ class JamDragEnv(gym.Env):
     reward_weights=None, burn_in=3.0, terminate_on_spanning=False, stop_stroke=50.0,
     progress="relative", workspace=None, medium_prior=None, sensor_noise=0.0,
     start_action=0.0, render_mode=None, info_keys=None)``; the registered ids set their own
-    (``jam_env.TASK_IDS``), and ``gym.make`` keywords override them.
+    (``jam_env.TASK_IDS``), and ``gym.make`` keywords override them.  These defaults build
+    ``JamDragStroke-v0``'s task (the fixed scene), not ``JamDrag-v0``: build the default task with
+    ``gym.make("JamDrag-v0")`` (or ``JamDragEnv(**jam_env.TASK_IDS["JamDrag-v0"])``).
 
     * ``scene``: ``"default"`` (``d=1, H=100``, the paper's other parameters) or
       ``"paper_fig2a"``, ``"paper_fig2b"``, ``"paper_fig2c"``, ``"paper_fig3b_soft"``;

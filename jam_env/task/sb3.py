@@ -6,7 +6,18 @@ last one is in ``info["terminal_observation"]``) and ``info["TimeLimit.truncated
 for bootstrapping.  ``JamDragSB3VecEnv`` provides that on top of the native
 vector env in ``AutoresetMode.SAME_STEP``, so it composes with ``VecMonitor`` and
 ``VecNormalize`` and gives the trajectories of a ``DummyVecEnv`` of
-``gym.make("JamDrag-v0")`` with the same seeds.
+``gym.make(env_id, **kwargs)`` with the same seeds.
+
+It builds a registered task by id, ``JamDrag-v0`` unless ``env_id`` says otherwise, with the
+keywords on top (as ``gym.make`` takes them): ``JamDragSB3VecEnv(8)`` trains ``JamDrag-v0``,
+``JamDragSB3VecEnv(8, env_id="JamDragStroke-v0", control="velocity")`` the fixed scene under
+velocity control.  ``env_id=None`` builds ``JamDragVectorEnv``'s own defaults (those of
+``JamDragStroke-v0``) with the keywords on top, for callers that pass a task's whole settings.
+
+``reset`` takes the options ``VecEnv.set_options`` gives it, for each sub-environment as
+``JamDragEnv.reset`` takes them: ``set_options({"medium": {"k0": 2.0}})`` fixes the medium of the
+next ``reset`` (e.g. for an evaluation), and ``env_method("reset", indices=[1], options={"medium":
+...})`` that of the given sub-environments only.  Autoresets draw from the prior again.
 
 Per-sub-environment access (``get_attr``, ``set_attr``, ``env_method`` with
 ``indices``) follows ``DummyVecEnv`` where a sub-environment of the native batch
@@ -21,7 +32,8 @@ has its own value, and refuses what it cannot honour:
   raises ``ValueError``), checked as the constructor checks it; anything else raises
   ``AttributeError`` (the other settings are fixed at construction);
 * ``env_method``: ``reset`` (only the given sub-environments, through the vector
-  env's ``reset_mask``; returns ``(obs, info)`` per index like ``gym.Env.reset``),
+  env's ``reset_mask``; ``seed`` and ``options={"medium": ...}`` as ``gym.Env.reset`` takes them;
+  returns ``(obs, info)`` per index like ``gym.Env.reset``),
   ``compression`` and ``render``; each call reaches the vector env once, whatever
   the number of indices.  Other methods raise ``AttributeError``.
 
@@ -34,6 +46,7 @@ from __future__ import annotations
 import numbers
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
@@ -46,7 +59,7 @@ except ImportError:
     raise
 
 from ..errors import InvalidArgumentError, unexpected_keyword
-from .common import RESET_INFO_KEYS, check_options, check_seed
+from .common import RESET_INFO_KEYS, check_options, check_seed, medium_option
 from .vector import JamDragVectorEnv, check_episode_limit
 
 #: The infos the adapter reads of the vector env (its step infos and the reset infos it keeps): the vector
@@ -65,10 +78,22 @@ SHARED_ATTRS = ("config", "render_mode")
 #: Attributes of the whole native vector env that ``set_attr`` may change (for every index at once).
 SETTABLE_ATTRS = ("max_episode_steps",)
 PER_ENV_METHODS = ("reset", "compression", "render")
+#: The task the adapter builds unless ``env_id`` names another.
+DEFAULT_ENV_ID = "JamDrag-v0"
+#: The reset options a sub-environment takes (``JamDragEnv.reset``'s).
+RESET_OPTIONS = ("medium",)
+#: The entry point of the registered ids the adapter builds.
+ENTRY_POINT = "jam_env.task.env:JamDragEnv"
 
 
 class JamDragSB3VecEnv(VecEnv):
-    """SB3 ``VecEnv`` over ``JamDragVectorEnv(num_envs, max_episode_steps, **kwargs)``.
+    """SB3 ``VecEnv`` over ``num_envs`` sub-environments of the registered task ``env_id`` with ``kwargs`` on top.
+
+    ``env_id``: a registered id of a ``JamDragEnv`` task (default ``"JamDrag-v0"``; ``jam_env.TASK_IDS``),
+    whose registered keywords ``kwargs`` update (as ``gym.make(env_id, **kwargs)``: a keyword replaces the
+    registered value whole, e.g. ``reward_weights``); ``None``: ``JamDragVectorEnv``'s own defaults (the
+    settings of ``JamDragStroke-v0``) with ``kwargs`` on top.  ``max_episode_steps``: the decisions per
+    episode (None: the registration's, ``jam_env.MAX_EPISODE_STEPS``).
 
     ``seed`` seeds sub-environment ``e`` with ``seed + e`` at the first ``reset`` (like
     ``VecEnv.seed``); later resets continue each sub-environment's stream.
@@ -79,8 +104,8 @@ class JamDragSB3VecEnv(VecEnv):
     ``benchmarks/ppo_profile.py`` measures 1 against 2).
     """
 
-    def __init__(self, num_envs: int = 8, *, max_episode_steps: int | None = None, seed: int | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 8, *, env_id: str | None = DEFAULT_ENV_ID, max_episode_steps: int | None = None,
+                 seed: int | None = None, **kwargs: Any) -> None:
         if "autoreset_mode" in kwargs:
             raise InvalidArgumentError("JamDragSB3VecEnv() got an unexpected keyword argument 'autoreset_mode' "
                                        "(SB3 uses same-step autoreset)")
@@ -88,8 +113,14 @@ class JamDragSB3VecEnv(VecEnv):
             raise InvalidArgumentError("JamDragSB3VecEnv() got an unexpected keyword argument 'info_keys' "
                                        "(its infos are SB3's: force, mean_force and the episode's end)")
         seed = check_seed(seed)
+        registered, limit = _registered(env_id)
+        if max_episode_steps is None:
+            max_episode_steps = limit
+        #: The registered id built (None: the class defaults) and the keywords given on top of its own.
+        self.env_id, self.env_kwargs = env_id, dict(kwargs)
         self.venv = JamDragVectorEnv(num_envs, max_episode_steps=_episode_limit(max_episode_steps),
-                                     autoreset_mode=AutoresetMode.SAME_STEP, info_keys=list(SB3_INFO_KEYS), **kwargs)
+                                     autoreset_mode=AutoresetMode.SAME_STEP, info_keys=list(SB3_INFO_KEYS),
+                                     **{**registered, **kwargs})
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: np.ndarray | None = None
         self.render_mode = None
@@ -102,10 +133,26 @@ class JamDragSB3VecEnv(VecEnv):
         return super().seed(check_seed(seed))
 
     def reset(self) -> np.ndarray:
-        if any(self._options):
-            raise InvalidArgumentError(f"JamDragSB3VecEnv has no reset options; got {self._options!r}")
-        obs, infos = self.venv.reset(seed=list(self._seeds))
-        self.reset_infos = [_reset_info(infos, e) for e in range(self.num_envs)]
+        """Reset every sub-environment with the seeds of ``seed`` and the options of ``set_options`` (each
+        sub-environment's as ``JamDragEnv.reset(options=...)`` takes them: ``{"medium": {"k0": x}}``); one
+        vector-env call per distinct options, all of them checked before anything changes."""
+        groups: list[tuple[dict[str, Any], list[int]]] = []
+        for e, options in enumerate(self._options):
+            options = self._check_reset_options(options, "set_options")
+            for known, members in groups:
+                if _same_options(known, options):
+                    members.append(e)
+                    break
+            else:
+                groups.append((options, [e]))
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        for options, members in groups:
+            mask = np.zeros(self.num_envs, dtype=np.bool_)
+            mask[members] = True
+            obs, infos = self.venv.reset(seed=[s if mask[e] else None for e, s in enumerate(self._seeds)],
+                                         options={**options, "reset_mask": mask})
+            for e in members:
+                self.reset_infos[e] = _reset_info(infos, e)
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -206,12 +253,46 @@ class JamDragSB3VecEnv(VecEnv):
         """
         if args or kwargs:
             raise unexpected_keyword("reset", list(kwargs) or ["<positional>"])
-        check_options(options)
+        options = self._check_reset_options(options, "options")
         mask = np.zeros(self.num_envs, dtype=np.bool_)
         mask[targets] = True
         obs, infos = self.venv.reset(seed=[seed if mask[e] else None for e in range(self.num_envs)],
-                                     options={"reset_mask": mask})
+                                     options={**options, "reset_mask": mask})
         return [(obs[e].copy(), _reset_info(infos, e)) for e in targets]
+
+    def _check_reset_options(self, options: Any, name: str) -> dict[str, Any]:
+        """A sub-environment's reset options as ``JamDragEnv.reset`` takes them (``{"medium": {field: number}}``,
+        inside the prior); ``InvalidArgumentError`` naming ``name`` otherwise."""
+        try:
+            options = check_options(options, RESET_OPTIONS)
+            medium_option(self.venv.config, options)  # one medium per sub-environment, as a single env's
+        except InvalidArgumentError as err:
+            raise InvalidArgumentError(f"JamDragSB3VecEnv {name}: {err}") from None
+        return options
+
+
+def _registered(env_id: str | None) -> tuple[dict[str, Any], int | None]:
+    """The registered keywords and episode limit of ``env_id`` (``({}, None)`` for None: the class defaults);
+    ``InvalidArgumentError`` naming it for an id that is not a registered ``JamDragEnv`` task."""
+    if env_id is None:
+        return {}, None
+    from .. import TASK_IDS
+
+    if not isinstance(env_id, str):
+        raise InvalidArgumentError(f"env_id must be None or a registered id (a str), one of {sorted(TASK_IDS)}; "
+                                   f"got {env_id!r}")
+    spec = gym.spec(env_id)  # Gymnasium's NameNotFound / VersionNotFound for an id that is not registered
+    if spec.entry_point != ENTRY_POINT:
+        raise InvalidArgumentError(f"env_id must be None or the registered id of a JamDragEnv task, one of "
+                                   f"{sorted(TASK_IDS)}; got {env_id!r}")
+    return dict(spec.kwargs), spec.max_episode_steps
+
+
+def _same_options(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether two sub-environments' reset options are the same (one vector-env reset serves both)."""
+    if a.keys() != b.keys():
+        return False
+    return all(a[key] == b[key] for key in a)  # {"medium": {field: number}}: plain values
 
 
 def _episode_limit(value: Any) -> int:

@@ -90,7 +90,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         info_keys: the info keys to report (``None``, the default: all of ``INFO_KEYS``; ``[]``:
             none), as ``JamDragEnv(info_keys=...)`` does.  A loop that reads no info (RLlib's PPO,
             for one) saves the per-env copies that RLlib and TorchRL make of every key.
-        **kwargs: task arguments of ``JamDragEnv``.
+        **kwargs: task arguments of ``JamDragEnv``; its defaults, and so ``JamDragVectorEnv(n)``'s,
+            build ``JamDragStroke-v0``'s task (the fixed scene): build the default task with
+            ``gym.make_vec("JamDrag-v0", num_envs=n)`` (or ``**jam_env.TASK_IDS["JamDrag-v0"]``).
 
     ``infos`` holds per-env arrays of the keys ``JamDragEnv`` reports (``force``,
     ``mean_force``, ``K``, ``v``, ``substeps``, ``reward_<term>``, ``avalanche_<stat>``,
