@@ -20,6 +20,9 @@ planner as its baselines (no medium to identify).
 
     python -m agents.main --out runs/main
     python -m agents.main --smoke          # every part of the job on a budget of seconds (CI)
+
+An ``--out`` that already holds a job's results is refused unless ``--overwrite`` (replace them) or
+``--resume`` (continue its interrupted trainings).
 """
 
 from __future__ import annotations
@@ -96,6 +99,20 @@ def verdict(results: dict) -> list[str]:
     return lines
 
 
+#: What a job leaves in ``--out`` (``ppo_<control>/`` holds the model and its checkpoint).
+RESULT_FILES = ("results.json", "results.md")
+PPO_FILES = ("model.zip", "checkpoint")
+
+
+def existing_results(out: Path) -> list[str]:
+    """The results of an earlier job in ``out`` (paths relative to it, sorted); empty for a new directory."""
+    if not out.is_dir():
+        return []
+    found = [name for name in RESULT_FILES if (out / name).exists()]
+    found += [f"{d.name}/{name}" for d in sorted(out.glob("ppo_*")) for name in PPO_FILES if (d / name).exists()]
+    return found
+
+
 def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict:
     """The task's env keyword arguments; ``parser.error`` (exit 2, one line) for bad input, before any work."""
     for name, (full, smoke) in BUDGETS.items():
@@ -105,6 +122,10 @@ def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
     if args.oracle_horizon is not None and args.oracle_horizon < 0:
         parser.error(f"--oracle-horizon must be >= 0; got {args.oracle_horizon}")
     check_out_dir(parser, args.out)
+    found = existing_results(Path(args.out))
+    if found and not (args.overwrite or args.resume):
+        parser.error(f"--out {args.out} already holds a job's results ({', '.join(found)}); pass --overwrite to "
+                     f"replace them, --resume to continue its interrupted trainings, or choose another --out")
     return task_env_kwargs(parser, args.task, args.env_kwarg, args.control)
 
 
@@ -113,12 +134,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.main", description=__doc__.split("\n\n")[0])
     budget = {name: f"default {'the task' + chr(39) + 's' if full is None else full}, with --smoke {smoke}"
               for name, (full, smoke) in BUDGETS.items()}
-    parser.add_argument("--out", default="runs/main", help="output directory, created with its parents if missing")
+    parser.add_argument("--out", default="runs/main",
+                        help="output directory, created with its parents if missing (default %(default)s)")
     parser.add_argument("--smoke", action="store_true",
                         help="a budget of seconds for every part of the job (CI); the numbers mean nothing")
     parser.add_argument("--timesteps", type=int, help=f"PPO steps per control mode ({budget['timesteps']})")
-    parser.add_argument("--control", nargs="+", default=["stiffness"], choices=jam_env.CONTROLS)
-    parser.add_argument("--seed", type=int, default=0, help="PPO training seed")
+    parser.add_argument("--control", nargs="+", default=["stiffness"], choices=jam_env.CONTROLS,
+                        help="what the agent sets, one job per mode in turn (default stiffness)")
+    parser.add_argument("--seed", type=int, default=0, help="PPO training seed (default %(default)s)")
     parser.add_argument("--episodes", type=int,
                         help=f"held-out evaluation episodes per controller ({budget['episodes']})")
     parser.add_argument("--tune-episodes", type=int,
@@ -126,9 +149,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--oracle-horizon", type=int,
                         help=f"planner horizon in decisions, 0: no oracle ({budget['oracle_horizon']})")
     parser.add_argument("--task", default="JamDrag-v0", help=f"registered task id, one of {sorted(jam_env.TASK_IDS)}")
-    parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                        help="an env keyword on top of the task's, a JSON value, e.g. decision_time=5 (repeatable)")
     parser.add_argument("--resume", action="store_true", help="resume interrupted trainings from their checkpoints")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the results of an earlier job in --out (refused without it)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar or progress lines; the phases' headings and results only")
     args = parser.parse_args(argv)
     env_kwargs = check_main_args(parser, args)
     out = Path(args.out)

@@ -381,3 +381,46 @@ def test_the_evaluate_cli_plans_as_the_main_job_does(monkeypatch, capsys):
     assert seen[0][0]["horizon"] == 10 and max(seen[0][0]["levels"]) == pytest.approx(0.1)
     assert seen[0][1] == ev.EVAL_MEDIA
     assert seen[3][0]["horizon"] == 2 and seen[3][1] is None  # the fixed scene: over the action range
+
+
+def test_main_help_documents_every_option_and_its_defaults(capsys):
+    """``--control``, ``--env-kwarg`` and ``--no-progress`` had no help; ``--out``'s and ``--seed``'s defaults
+    were not shown."""
+    from agents.main import main as main_job
+
+    with pytest.raises(SystemExit) as exc:
+        main_job(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert exc.value.code == 0
+    for option in ("--control", "--env-kwarg KEY=VALUE", "--no-progress", "--overwrite", "--resume"):
+        after = text.split(f" {option} ", 1)[1]
+        assert not after.startswith("--"), f"{option} has no help"
+    assert "(default runs/main)" in text and "PPO training seed (default 0)" in text
+
+
+def test_main_refuses_an_out_dir_with_results_unless_overwrite(tmp_path, capsys, monkeypatch):
+    """Re-running the job into a directory with results replaced its model and results without a word."""
+    import agents.main as job
+
+    out = tmp_path / "main"
+    (out / "ppo_stiffness").mkdir(parents=True)
+    (out / "ppo_stiffness" / "model.zip").write_text("a 1M-step model")
+    (out / "results.md").write_text("# results")
+    with pytest.raises(SystemExit) as exc:
+        job.main(["--out", str(out), "--smoke"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and len([line for line in err.splitlines() if "error" in line]) == 1
+    assert "results.md, ppo_stiffness/model.zip" in err and "--overwrite" in err and "--resume" in err
+    assert (out / "ppo_stiffness" / "model.zip").read_text() == "a 1M-step model"
+    assert job.existing_results(tmp_path / "new") == [] and job.existing_results(tmp_path) == []
+
+    class Started(Exception):
+        pass
+
+    def started(*args, **kwargs):
+        raise Started
+
+    monkeypatch.setattr(job, "tune_baselines", started)
+    for flag in ("--overwrite", "--resume"):  # past the check: the job starts
+        with pytest.raises(Started):
+            job.main(["--out", str(out), "--smoke", flag])
