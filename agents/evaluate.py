@@ -63,6 +63,7 @@ from .media import (
 )
 from .models import PolicyController
 from .oracle import PlannerController
+from .progress import Progress
 
 #: Per-controller summaries: metric name in ``EpisodeStats`` -> key in the results.
 SUMMARY_METRICS = ("returns", "relative_advance", "medium_advance", "work_per_distance", "spanning_per_distance",
@@ -115,23 +116,34 @@ def tune_baselines(env_kwargs: dict[str, Any], *, tune_episodes: int, verbose: b
     also gets the constant table (every K of a grid in every training medium), whose best single constant
     is the best constant, whose ``K*(k_t)`` the clairvoyant constant holds, and the probe rule tuned on it.
     """
+    def phase(what: str, total: int | None = None) -> Progress:  # says what it does, then a line every 20 s
+        if verbose:
+            print(f"  {what}", flush=True)
+        return Progress(what.split(":")[0], total, enabled=verbose)
+
     if not has_prior(env_kwargs):
-        return {"constant": sweep_constant(n_episodes=tune_episodes, seed=TRAIN_SEED, verbose=verbose, **env_kwargs),
-                "rule": tune_threshold_rule(n_episodes=tune_episodes, seed=TRAIN_SEED, verbose=verbose,
-                                            **env_kwargs)}
+        with phase(f"best constant: a grid of constant actions, {tune_episodes} training episodes each"):
+            constant = sweep_constant(n_episodes=tune_episodes, seed=TRAIN_SEED, verbose=verbose, **env_kwargs)
+        with phase(f"threshold rule: a grid of thresholds, {tune_episodes} training episodes each"):
+            rule = tune_threshold_rule(n_episodes=tune_episodes, seed=TRAIN_SEED, verbose=verbose, **env_kwargs)
+        return {"constant": constant, "rule": rule}
     media = media_grid(env_kwargs, table_media, TRAIN_OFFSET)
-    if verbose:
-        print(f"  constant table: {len(media)} training media x {len(K_grid(env_kwargs, per_decade))} K x "
-              f"{tune_episodes} episodes", flush=True)
-    table = constant_table(env_kwargs, media, K_grid(env_kwargs, per_decade), n_episodes=tune_episodes,
-                           seed=TRAIN_SEED)
+    K_values = K_grid(env_kwargs, per_decade)
+    cells = len(media) * len(K_values) * tune_episodes
+    with phase(f"constant table: {len(media)} training media x {len(K_values)} K x {tune_episodes} episodes "
+               f"({cells} episodes)", cells * jam_env.MAX_EPISODE_STEPS) as bar:
+        table = constant_table(env_kwargs, media, K_values, n_episodes=tune_episodes, seed=TRAIN_SEED,
+                               progress_bar=bar)
     K_best, best_return = table.best_single()
     train_media = [media[i % len(media)] for i in range(max(len(media), tune_episodes * len(media)))]
-    probe = tune_probe(table, env_kwargs, media=train_media, seed=TRAIN_SEED)
+    with phase(f"probe rule: tuning its probes and threshold on {len(train_media)} training episodes per "
+               f"candidate"):
+        probe = tune_probe(table, env_kwargs, media=train_media, seed=TRAIN_SEED)
+    with phase(f"threshold rule: tuning on {tune_episodes * len(media)} training episodes per candidate"):
+        rule = tune_threshold_rule(n_episodes=tune_episodes * len(media), seed=TRAIN_SEED, verbose=verbose,
+                                   **env_kwargs)
     return {"constant": {"action": [action_for_K(env_kwargs, K_best)], "K": K_best, "return": best_return},
-            "rule": tune_threshold_rule(n_episodes=tune_episodes * len(media), seed=TRAIN_SEED, verbose=verbose,
-                                        **env_kwargs),
-            "table": table.to_dict(), "probe": probe}
+            "rule": rule, "table": table.to_dict(), "probe": probe}
 
 
 def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str, Any] | None = None,
@@ -178,8 +190,10 @@ def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str
     for name, ctrl in controllers.items():
         t0 = time.perf_counter()
         n = n_episodes if name != "oracle" or oracle_episodes is None else min(n_episodes, oracle_episodes)
-        st = run_episodes(ctrl, n_episodes=n, seed=seed, num_envs=min(num_envs, n), media=None if media is None
-                          else media[:n], **kwargs)
+        with Progress(f"[{control}] {name}: {n} held-out episodes", n * jam_env.MAX_EPISODE_STEPS,
+                      enabled=verbose) as bar:
+            st = run_episodes(ctrl, n_episodes=n, seed=seed, num_envs=min(num_envs, n), media=None if media is None
+                              else media[:n], progress_bar=bar, **kwargs)
         results["controllers"][name] = {**summarise(st, strata[:n]), "setting": ctrl.describe()}
         results["seconds"][name] = time.perf_counter() - t0
         results["traces"][name] = {k: v.tolist() for k, v in st.traces.items()}

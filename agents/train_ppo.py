@@ -32,6 +32,7 @@ from jam_env._cache import warm
 
 from .cli import ToolError, atomic_path, check_writable_dir, tool_main, write_json_atomic
 from .envs import make_vec_env
+from .progress import training_bar
 from .zoo import PPO_FILE, Recipe
 
 ENV_ID = "JamDrag-v0"
@@ -109,7 +110,7 @@ class Args:
     tensorboard: bool = False
     """log to DIR/tb (needs tensorboard)"""
     progress: bool = True
-    """show a progress bar"""
+    """show a progress bar (in a terminal; elsewhere a plain line every 20 s)"""
     torch_threads: int = 1
     """torch threads"""
     verbose: int = 0
@@ -264,10 +265,8 @@ def train(**settings: Any) -> dict[str, Any]:
     # (the first-compile notice says what is happening) instead of standing at 0 for tens of seconds.
     warm(("vector",))
     bar = None
-    if args.progress and total > start:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=total, initial=start, unit="step", desc=f"PPO {args.control}", dynamic_ncols=True)
+    if args.progress and total > start:  # tqdm's bar in a terminal, plain lines in a log
+        bar = training_bar(total, start, f"PPO {args.control}")
     recorder = Recorder(out, state, Clock(state, timed), args.checkpoint_every, bar)
 
     interrupted = False
