@@ -10,6 +10,14 @@
 * ``paired_share``: ``(learned - constant)/(bound - constant)`` over paired episodes (the same
   medium and seed), with a bootstrap within media; ``seed_share`` the same over training seeds;
 * ``stratified_mean_ci``: a mean with a bootstrap interval within media.
+
+A bootstrap within media needs two episodes in every medium: with one (the planner plays one episode per
+held-out medium) it cannot move and its interval has zero width whatever the episodes' spread.
+``interval_kind`` says which bootstrap a set of strata gets: ``"within media"`` when every stratum holds
+two episodes or more, else ``"across media"`` (the episodes resampled as one group, so the choice of media
+counts in the interval), and None for fewer than two episodes (no interval: NaNs).  ``stratified_mean_ci``
+and ``paired_share`` follow it; ``ci_text`` prints an interval, a missing one as such and a zero-width one
+as exact.
 """
 
 from __future__ import annotations
@@ -99,26 +107,69 @@ def seed_share(learned: Sequence[Sequence[float]], constant: Sequence[float], bo
     return float(point), float(np.quantile(values, alpha)), float(np.quantile(values, 1.0 - alpha))
 
 
+#: The bootstraps ``interval_kind`` chooses between.
+INTERVAL_KINDS = ("within media", "across media")
+
+
+def interval_kind(strata: Sequence[Any]) -> str | None:
+    """The bootstrap the episodes of ``strata`` get: ``"within media"`` if every stratum holds two episodes or
+    more, ``"across media"`` otherwise, None for fewer than two episodes (no interval)."""
+    _, counts = np.unique(np.asarray(strata), return_counts=True)
+    if counts.sum() < 2:
+        return None
+    return INTERVAL_KINDS[0] if counts.min() >= 2 else INTERVAL_KINDS[1]
+
+
+def _resampling_groups(strata: np.ndarray) -> list[np.ndarray]:
+    """The index groups a bootstrap resamples within (``interval_kind``): one per stratum, or all episodes."""
+    if interval_kind(strata) == INTERVAL_KINDS[0]:
+        return [np.flatnonzero(strata == u) for u in np.unique(strata)]
+    return [np.arange(strata.size)]
+
+
 def stratified_mean_ci(values: Sequence[float], strata: Sequence[Any], *, reps: int = 2000, level: float = 0.95,
                        seed: int = 0) -> tuple[float, float, float]:
     """Mean of per-episode ``values`` with a stratified-bootstrap interval: episodes are resampled within
     their stratum (the held-out medium), so the interval reflects the episodes' noise, not the choice of
-    media (which is the same for every controller).  NaNs dropped; NaNs if nothing is left."""
+    media (which is the same for every controller).  With a single episode in some medium the episodes are
+    resampled across media instead (``interval_kind``); with one episode there is no interval (NaN bounds).
+    NaNs dropped; NaNs if nothing is left."""
     v = np.asarray(values, dtype=np.float64)
     s = np.asarray(strata)
     keep = np.isfinite(v)
     if not keep.any():
         return float("nan"), float("nan"), float("nan")
-    groups: dict[Any, list[float]] = {}
-    for value, stratum in zip(v[keep], s[keep]):
-        groups.setdefault(stratum.item() if hasattr(stratum, "item") else stratum, []).append(value)
+    if interval_kind(s[keep]) is None:
+        return float(v[keep].mean()), float("nan"), float("nan")
+    groups = {i: v[keep][g] for i, g in enumerate(_resampling_groups(s[keep]))}
     return stratified_bootstrap_ci(groups, np.mean, reps=reps, level=level, seed=seed)
+
+
+def ci_text(mean: float | None, low: float | None, high: float | None, spec: str = ".1f") -> str:
+    """``mean [low, high]`` at ``spec``; ``mean (no interval)`` for a missing bound; a zero-width interval as
+    ``mean [exact]`` (every resample gave the mean: the episodes of each medium are alike), and an interval that
+    ``spec`` would round to zero width with more digits, so that a zero width is printed only when exact."""
+    def bad(x):
+        return x is None or not np.isfinite(x)
+
+    if bad(mean):
+        return "-"
+    if bad(low) or bad(high):
+        return f"{mean:{spec}} (no interval)"
+    if low == high:
+        return f"{mean:{spec}} [exact]"
+    digits = int(spec[1:-1]) if spec.startswith(".") and spec.endswith("f") and spec[1:-1].isdigit() else None
+    while digits is not None and digits < 12 and f"{low:.{digits}f}" == f"{high:.{digits}f}":
+        digits += 1
+    fmt = spec if digits is None else f".{digits}f"
+    return f"{mean:{fmt}} [{low:{fmt}}, {high:{fmt}}]"
 
 
 def paired_share(learned: Sequence[float], constant: Sequence[float], bound: Sequence[float], strata: Sequence[Any],
                  *, reps: int = 2000, level: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
     """``mean(learned - constant)/mean(bound - constant)`` over paired episodes (the same medium and seed for
-    all three), with a stratified paired bootstrap: whole episodes are resampled within each stratum.
+    all three), with a stratified paired bootstrap: whole episodes are resampled within each stratum (across
+    media when a stratum holds one episode, ``interval_kind``; no interval for one episode).
     NaNs when the bound does not beat the constant."""
     a, c, b = (np.asarray(x, dtype=np.float64).ravel() for x in (learned, constant, bound))
     s = np.asarray(strata)
@@ -127,7 +178,9 @@ def paired_share(learned: Sequence[float], constant: Sequence[float], bound: Seq
     if not (b - c).mean() > 0:
         return float("nan"), float("nan"), float("nan")
     point = float((a - c).mean() / (b - c).mean())
-    index = [np.flatnonzero(s == u) for u in np.unique(s)]
+    if interval_kind(s) is None:
+        return point, float("nan"), float("nan")
+    index = _resampling_groups(s)
     rng = np.random.default_rng(seed)
     values = []
     for _ in range(reps):

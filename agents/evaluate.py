@@ -34,7 +34,7 @@ import numpy as np
 
 import jam_env
 
-from .aggregate import paired_share, stratified_mean_ci
+from .aggregate import ci_text, interval_kind, paired_share, stratified_mean_ci
 from .baselines import (
     EVAL_SEED,
     TRAIN_SEED,
@@ -81,9 +81,10 @@ def _finite_or_none(x: float) -> float | None:
 
 
 def summarise(stats: EpisodeStats, strata: Sequence[Any]) -> dict[str, Any]:
-    """Mean, 95% interval (stratified bootstrap: episodes resampled within their held-out medium) and the
-    per-episode values of every metric; the summed reward terms; the first decisions' K."""
-    out: dict[str, Any] = {"episodes": int(len(stats.returns))}
+    """Mean, 95% interval (stratified bootstrap: episodes resampled within their held-out medium, or across the
+    media with one episode in some medium: ``interval``, ``agents.aggregate.interval_kind``) and the per-episode
+    values of every metric; the summed reward terms; the first decisions' K."""
+    out: dict[str, Any] = {"episodes": int(len(stats.returns)), "interval": interval_kind(strata)}
     for name in SUMMARY_METRICS:
         values = np.asarray(getattr(stats, name), dtype=np.float64)
         m, lo, hi = stratified_mean_ci(values, strata)
@@ -199,7 +200,7 @@ def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str
         results["traces"][name] = {k: v.tolist() for k, v in st.traces.items()}
         if verbose:
             r = results["controllers"][name]["returns"]
-            print(f"[{control}] {name:22s} return {r['mean']:8.2f} [{r['ci95'][0]:.2f}, {r['ci95'][1]:.2f}] "
+            print(f"[{control}] {name:22s} return {ci_text(r['mean'], *r['ci95'], '.2f')} "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
     results["shares"] = shares(results)
     return results
@@ -245,7 +246,9 @@ def shares(results: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _setting(r: dict[str, Any]) -> str:
+def _setting(r: dict[str, Any], results: dict[str, Any] | None = None) -> str:
+    """A controller's setting in words; a constant's stiffness action also as its ``K`` (in the units of
+    ``K_range``, those of the grain springs' stiffness)."""
     setting = r.get("setting", {})
     if "threshold" in setting and "high" in setting:
         return f"a={setting['high']} if F>{setting['threshold']:g} else {setting['low']}"
@@ -254,6 +257,12 @@ def _setting(r: dict[str, Any]) -> str:
     if "K_star" in setting:
         return "K*(k_t), told the medium"
     if "action" in setting:
+        control = (results or {}).get("control")
+        K_range = (results or {}).get("K_range")
+        if control in ("stiffness", "both") and K_range is not None and setting["action"]:
+            (K_min, K_max), a = K_range, float(np.clip(setting["action"][0], -1.0, 1.0))
+            K = K_min * (K_max / K_min) ** ((a + 1.0) / 2.0)
+            return f"a={setting['action']}, K = {K:,.0f}" if K >= 100 else f"a={setting['action']}, K = {K:.3g}"
         return f"a={setting['action']}"
     if "horizon" in setting:
         around = ", about K*" if setting.get("around") else ""
@@ -268,16 +277,20 @@ def _fmt(metric: dict[str, Any], spec: str, ci: bool = False) -> str:
     if m is None:
         return "-"
     if ci:
-        return f"{m:{spec}} [{metric['ci95'][0]:{spec}}, {metric['ci95'][1]:{spec}}]"
+        return ci_text(m, *metric["ci95"], spec)
     return f"{m:{spec}}"
 
 
 def share_text(share: dict[str, Any]) -> str:
-    """``point [low, high]``, with ``-`` for undefined bounds."""
+    """``point [low, high]`` (``ci_text``: a missing interval said so, a zero-width one only when exact)."""
     if share["point"] is None:
         return "undefined"
-    lo, hi = (f"{x:.2f}" if x is not None else "-" for x in share["ci95"])
-    return f"{share['point']:.2f} [{lo}, {hi}]"
+    return ci_text(share["point"], *share["ci95"], ".2f")
+
+
+def terminated_text(metric: dict[str, Any]) -> str:
+    """The share of episodes that terminated (the cylinder left the workspace), in percent."""
+    return "-" if metric["mean"] is None else f"{100 * metric['mean']:.3g}%"
 
 
 def K_error(results: dict[str, Any], name: str) -> float | None:
@@ -298,32 +311,36 @@ def markdown_table(results: dict[str, Any]) -> str:
     prior = results.get("media") is not None
     where = (f", each in one of {len(set(results['strata']))} held-out media log-spaced over the prior"
              if prior else "")
+    across = [name for name, r in results["controllers"].items() if r.get("interval") == "across media"]
+    bootstrap = "a bootstrap within each medium" + (
+        f" (across the media for {', '.join(across)}: {'it has' if len(across) == 1 else 'they have'} a single "
+        f"episode in some medium)" if across else "")
     lines = [f"Control `{results['control']}`: {results['episodes']} held-out episodes ({seeds}{where}) per "
-             f"controller; 95% intervals from a bootstrap within each medium. \"Per km\" is per 1000 cells of "
-             f"relative advance.", ""]
+             f"controller; 95% intervals from {bootstrap}; \"[exact]\": every resample gave the mean. \"Per "
+             f"km\" is per 1000 cells of relative advance; slips, ranges and travels are in cells.", ""]
     if prior:
         lines += ["| controller | return (95% CI) | settled K off K* (decades) | work per distance | spanning per km |"
-                  " slip per spanning | cylinder range | terminated | setting |",
+                  " slip per spanning (cells) | cylinder range (cells) | terminated (% of episodes) | setting |",
                   "|---|---|---|---|---|---|---|---|---|"]
     else:
-        lines += ["| controller | return (95% CI) | relative advance | work per distance (95% CI) | spanning per km |"
-                  " slip per spanning | large per km | stop travel | time-avg force | setting |",
+        lines += ["| controller | return (95% CI) | relative advance (cells) | work per distance (95% CI) | spanning "
+                  "per km | slip per spanning (cells) | large per km | stop travel (cells) | time-avg force | "
+                  "setting |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in results["controllers"].items():
         n = r["episodes"]
         label = name if n == results["episodes"] else f"{name} ({n} episodes)"
         if prior:
             err = K_error(results, name)
-            terminated = int(round(r["terminated"]["mean"] * n)) if r["terminated"]["mean"] is not None else 0
             lines.append(f"| {label} | {_fmt(r['returns'], '.1f', True)} | {'-' if err is None else f'{err:.2f}'} | "
                          f"{_fmt(r['work_per_distance'], '.4f')} | {_fmt(r['spanning_per_distance'], '.0f')} | "
                          f"{_fmt(r['slip_per_spanning'], '.2f')} | {_fmt(r['cylinder_range'], '.1f')} | "
-                         f"{terminated} | {_setting(r)} |")
+                         f"{terminated_text(r['terminated'])} | {_setting(r, results)} |")
         else:
             lines.append(f"| {label} | {_fmt(r['returns'], '.1f', True)} | {_fmt(r['relative_advance'], '.0f')} | "
                          f"{_fmt(r['work_per_distance'], '.4f', True)} | {_fmt(r['spanning_per_distance'], '.1f')} | "
                          f"{_fmt(r['slip_per_spanning'], '.2f')} | {_fmt(r['large_per_distance'], '.1f')} | "
-                         f"{_fmt(r['stop_travel'], '.0f')} | {_fmt(r['mean_force'], '.3f')} | {_setting(r)} |")
+                         f"{_fmt(r['stop_travel'], '.0f')} | {_fmt(r['mean_force'], '.3f')} | {_setting(r, results)} |")
     sh = results.get("shares", {})
     bound = sh.get("bound")
     if bound is not None:

@@ -34,9 +34,11 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 import jam_env
 
-from .aggregate import stratified_mean_ci
+from .aggregate import ci_text, interval_kind, stratified_mean_ci
 from .cli import check_out_dir, check_positive, task_env_kwargs, tool_main
 from .evaluate import EVAL_SEED, evaluate, has_prior, markdown_table, oracle_settings, plot_traces, tune_baselines
 from .figures import plot_constant_returns, plot_first_decisions, plot_settled_K
@@ -52,8 +54,12 @@ from .zoo import Recipe
 BUDGETS = {"timesteps": (None, 4096), "episodes": (32, 2), "tune_episodes": (4, 1), "oracle_horizon": (None, 1)}
 
 
+def _has_interval(m: dict) -> bool:
+    return all(x is not None and np.isfinite(x) for x in m["ci95"])
+
+
 def _compare(a: dict, b: dict) -> str:
-    """How two means compare, judged by their 95% intervals."""
+    """How two means compare, judged by their 95% intervals (both must have one)."""
     if a["ci95"][0] > b["ci95"][1]:
         return "higher than"
     if a["ci95"][1] < b["ci95"][0]:
@@ -66,14 +72,45 @@ def _intervals(a: dict, b: dict) -> str:
     return "the 95% intervals do not overlap" if separate else "the 95% intervals overlap"
 
 
+def _judged(subject: str, a: dict, name: str, b: dict, spec: str = ".1f") -> str:
+    """``subject``'s mean against ``name``'s, judged by the 95% intervals; no verdict where one has none."""
+    if not (_has_interval(a) and _has_interval(b)):
+        return (f"{subject}, {a['mean']:{spec}}, against the {name}'s, {b['mean']:{spec}}: no verdict (no 95% "
+                f"interval on so few episodes)")
+    return (f"{subject}, {a['mean']:{spec}}, is {_compare(a, b)} the {name}'s, {b['mean']:{spec}} "
+            f"({_intervals(a, b)})")
+
+
+def _paired(subject: str, ra: dict, name: str, rb: dict, strata: list) -> str:
+    """``subject``'s return against ``name``'s on the same (first ``n``) episodes, judged by the 95% interval
+    of the paired difference (a bootstrap within media, or across them with one episode per medium)."""
+    n = len(ra["values"])
+    same = np.asarray(rb["values"][:n], dtype=float)
+    diff = np.asarray(ra["values"], dtype=float) - same
+    m, lo, hi = stratified_mean_ci(diff, strata[:n])
+    head = (f"{subject} return, {ra['mean']:.1f}, against the {name}'s on the same {n} episodes, "
+            f"{np.nanmean(same):.1f} ({rb['mean']:.1f} on all {len(rb['values'])})")
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return head + ": no verdict (no 95% interval on one episode)"
+    judged = "higher than" if lo > 0 else "lower than" if hi < 0 else "not distinguishable from"
+    return (f"{subject} return, {ra['mean']:.1f}, is {judged} the {name}'s on the same {n} episodes, "
+            f"{np.nanmean(same):.1f} ({rb['mean']:.1f} on all {len(rb['values'])}): the paired difference is "
+            f"{ci_text(m, lo, hi)} (95% interval, a bootstrap {interval_kind(strata[:n])})")
+
+
 def verdict(results: dict) -> list[str]:
-    """Whole sentences on the learners against the baselines, judged by the 95% intervals.
+    """Whole sentences on the learners against the baselines, judged by the 95% intervals; no verdict on a
+    missing interval.  A controller that played fewer episodes (the planner) is judged against the others on
+    the same episodes, by the interval of the paired difference.
 
     The shares of the bound's gain are stated under the table (``markdown_table``), not repeated here.
     """
     c = results["controllers"]
     lines = []
-    if "clairvoyant constant" in c:
+    if "clairvoyant constant" in c and not (_has_interval(c["clairvoyant constant"]["returns"])
+                                            and _has_interval(c["best constant"]["returns"])):
+        lines.append("Knowing the medium: no verdict (no 95% interval on so few episodes).")
+    elif "clairvoyant constant" in c:
         a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
         gap = a["mean"] - b["mean"]
         lines.append(f"Knowing the medium is worth {gap:.1f} points ({100 * gap / abs(b['mean']):.1f}% of the best "
@@ -84,17 +121,14 @@ def verdict(results: dict) -> list[str]:
         for name in ("best constant", "threshold rule"):
             ra, rb = c[learner]["returns"], c[name]["returns"]
             subject = "PPO's" if learner == "PPO" else f"The {learner}'s"
-            n = len(ra["values"])
-            if n != len(rb["values"]):  # the planner plays fewer episodes: compare on the same ones
-                subject += f" (on its {n} episodes)"
-                m, lo, hi = stratified_mean_ci(rb["values"][:n], results["strata"][:n])
-                rb = {"mean": m, "ci95": [lo, hi]}
-            line = f"{subject} return, {ra['mean']:.1f}, is {_compare(ra, rb)} the {name}'s, {rb['mean']:.1f} " \
-                   f"({_intervals(ra, rb)})"
+            if len(ra["values"]) != len(rb["values"]):  # the planner plays fewer episodes: on the same ones
+                lines.append(_paired(subject, ra, name, rb, results["strata"]) + ".")
+                continue
+            line = _judged(f"{subject} return", ra, name, rb)
             if "clairvoyant constant" not in c:
                 wa, wb = c[learner]["work_per_distance"], c[name]["work_per_distance"]
-                line += (f"; its drag work per distance, {wa['mean']:.4f}, is {_compare(wa, wb)} the {name}'s, "
-                         f"{wb['mean']:.4f} ({_intervals(wa, wb)})")
+                if wa["mean"] is not None and wb["mean"] is not None:
+                    line += "; " + _judged("its drag work per distance", wa, name, wb, ".4f")
             lines.append(line + ".")
     return lines
 
@@ -111,6 +145,14 @@ def existing_results(out: Path) -> list[str]:
     found = [name for name in RESULT_FILES if (out / name).exists()]
     found += [f"{d.name}/{name}" for d in sorted(out.glob("ppo_*")) for name in PPO_FILES if (d / name).exists()]
     return found
+
+
+def trained_steps(report: dict) -> str:
+    """The steps PPO trained (a whole number of rollouts: at least the budget), per control if they differ."""
+    steps = {control: r["training"]["num_timesteps"] for control, r in report["modes"].items()}
+    if len(set(steps.values())) == 1:
+        return f"{next(iter(steps.values())):,} steps"
+    return ", ".join(f"{control}: {n:,} steps" for control, n in steps.items())
 
 
 def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict:
@@ -203,7 +245,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(table_md, flush=True)
     report["wall_seconds"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(report, indent=2))
-    title = f"# The main job on {args.task}: PPO ({timesteps} steps) against the baselines\n\n"
+    title = f"# The main job on {args.task}: PPO ({trained_steps(report)}) against the baselines\n\n"
     if args.smoke:
         title += ("A smoke run (`--smoke`): every part of the job on a budget of seconds. Its numbers mean "
                   "nothing.\n\n")

@@ -424,3 +424,59 @@ def test_main_refuses_an_out_dir_with_results_unless_overwrite(tmp_path, capsys,
     for flag in ("--overwrite", "--resume"):  # past the check: the job starts
         with pytest.raises(Started):
             job.main(["--out", str(out), "--smoke", flag])
+
+
+def test_results_md_labels_units_intervals_and_the_oracle_on_its_own_episodes():
+    """results.md had ``terminated`` as an unlabelled count, the best constant as ``a=[-0.375]`` only, no units
+    for the slips and the cylinder's range, the oracle's zero-width interval and a verdict on it that quoted
+    the threshold rule on the oracle's episodes without saying so."""
+    from agents.aggregate import stratified_mean_ci
+    from agents.evaluate import markdown_table
+    from agents.main import trained_steps, verdict
+
+    strata = [i % 4 for i in range(8)]
+
+    def metric(values, strata=strata):
+        m, lo, hi = stratified_mean_ci(values, strata[:len(values)])
+        return {"mean": m, "ci95": [lo, hi], "values": list(values)}
+
+    def controller(returns, terminated, setting, interval="within media"):
+        n = len(returns)
+        ones = [1.0] * n
+        return {"returns": metric(returns), "work_per_distance": metric(ones), "spanning_per_distance": metric(ones),
+                "slip_per_spanning": metric(ones), "cylinder_range": metric(ones), "terminated": metric(terminated),
+                "setting": setting, "episodes": n, "interval": interval}
+
+    rng = np.random.default_rng(0)
+    results = {"control": "stiffness", "episodes": 8, "seed": 10, "media": [0.1 * (i % 4 + 1) for i in range(8)],
+               "strata": strata, "baselines": {}, "K_range": [100.0, 1e4],
+               "controllers": {
+                   "best constant": controller(list(490 + rng.normal(0, 1, 8)), [0.0] * 8, {"action": [-0.375]}),
+                   "clairvoyant constant": controller(list(528 + rng.normal(0, 1, 8)), [0.0] * 8, {"K_star": True}),
+                   "threshold rule": controller(list(280 + rng.normal(0, 3, 8)), [0, 1] * 4,
+                                                {"threshold": 0.3, "high": [1.0], "low": [-1.0]}),
+                   "oracle": controller([530.0, 529.0, 531.0, 528.0], [0.0] * 4, {"horizon": 10, "n_candidates": 9},
+                                        interval="across media")},
+               "shares": {"bound": "clairvoyant constant"}}
+    text = markdown_table(results)
+    assert "terminated (% of episodes)" in text and "| 50% |" in text and "| 0% |" in text
+    assert "slip per spanning (cells)" in text and "cylinder range (cells)" in text
+    assert "a=[-0.375], K = 422" in text  # 100 * 100**(0.625/2)
+    assert "across the media for oracle" in text
+    oracle_row = next(line for line in text.splitlines() if line.startswith("| oracle"))
+    low, high = (float(x) for x in oracle_row.split("[")[1].split("]")[0].split(","))
+    assert low < high  # not [529.5, 529.5]
+    lines = verdict(results)
+    same = np.mean(results["controllers"]["threshold rule"]["returns"]["values"][:4])
+    full = results["controllers"]["threshold rule"]["returns"]["mean"]
+    oracle_line = next(line for line in lines if line.startswith("The oracle's") and "threshold rule" in line)
+    assert f"the threshold rule's on the same 4 episodes, {same:.1f} ({full:.1f} on all 8)" in oracle_line
+    assert "the paired difference is" in oracle_line and "across media" in oracle_line
+    # One episode each: no interval, and no verdict on it.
+    for c in results["controllers"].values():
+        c["returns"] = metric(c["returns"]["values"][:1])
+    results["controllers"]["oracle"]["returns"] = metric([530.0])
+    assert all("no verdict" in line for line in verdict(results))
+    assert "(no interval)" in markdown_table(results)
+    report = {"modes": {"stiffness": {"training": {"num_timesteps": 1_003_520}}}}
+    assert trained_steps(report) == "1,003,520 steps"

@@ -92,3 +92,27 @@ def test_paired_share_on_known_cases():
     assert all(np.isnan(x) for x in paired_share(const, const, const, strata))
     with pytest.raises(ValueError, match="paired"):
         paired_share(const, const, bound, [0, 1])
+
+
+def test_one_episode_per_medium_gets_an_interval_across_media_not_a_zero_width_one():
+    """The planner plays one episode in each of 16 media: the bootstrap within each medium had zero width
+    (``529.8 [529.8, 529.8]``, a share of ``1.03 [1.03, 1.03]``) whatever the episodes' spread."""
+    from agents.aggregate import ci_text, interval_kind, paired_share, stratified_mean_ci
+
+    values, strata = [1.0, 2.0, 4.0, 8.0], [0, 1, 2, 3]
+    assert interval_kind(strata) == "across media" and interval_kind([0, 0, 1, 1]) == "within media"
+    assert interval_kind([0, 0, 1]) == "across media" and interval_kind([3]) is None
+    m, lo, hi = stratified_mean_ci(values, strata)
+    assert m == 3.75 and 1.0 <= lo < m < hi <= 8.0
+    m, lo, hi = stratified_mean_ci([5.0], [0])  # one episode: no interval at all
+    assert m == 5.0 and np.isnan(lo) and np.isnan(hi)
+    const = np.array([10.0, 20.0, 30.0, 40.0])
+    point, lo, hi = paired_share(const + [1.0, 3.0, 2.0, 2.0], const, const + 4.0, strata)
+    assert point == 0.5 and lo < 0.5 < hi
+    assert paired_share(const[:1] + 2.0, const[:1], const[:1] + 4.0, [0])[0] == 0.5
+    assert all(np.isnan(paired_share(const[:1] + 2.0, const[:1], const[:1] + 4.0, [0])[1:]))
+    # Printed: a missing interval says so, a zero width only when exact, never one that rounding made.
+    assert ci_text(529.81, float("nan"), float("nan")) == "529.8 (no interval)"
+    assert ci_text(3.0, 3.0, 3.0) == "3.0 [exact]"
+    assert ci_text(529.812, 529.801, 529.83) == "529.81 [529.80, 529.83]"
+    assert ci_text(522.7, 521.9, 523.5) == "522.7 [521.9, 523.5]" and ci_text(None, 1.0, 2.0) == "-"
