@@ -43,6 +43,7 @@ from .cli import check_out_dir, check_positive, task_env_kwargs, tool_main
 from .evaluate import EVAL_SEED, evaluate, has_prior, markdown_table, oracle_settings, plot_traces, tune_baselines
 from .figures import plot_constant_returns, plot_first_decisions, plot_settled_K
 from .media import ConstantTable
+from .published import compare, main_job_values
 from .train_ppo import train
 from .zoo import Recipe
 
@@ -145,6 +146,16 @@ def existing_results(out: Path) -> list[str]:
     found = [name for name in RESULT_FILES if (out / name).exists()]
     found += [f"{d.name}/{name}" for d in sorted(out.glob("ppo_*")) for name in PPO_FILES if (d / name).exists()]
     return found
+
+
+def readme_caveat(args: argparse.Namespace) -> str:
+    """Why this run's figures need not be the README's (which quotes ``make run``: the defaults), or ""."""
+    full = {name: full for name, (full, _) in BUDGETS.items()}
+    changed = [f"--{name.replace('_', '-')}" for name in BUDGETS if getattr(args, name) != full[name]]
+    changed += ["--env-kwarg"] * bool(args.env_kwarg) + ["--seed"] * (args.seed != 0)
+    if args.smoke:
+        return "a smoke run, whose numbers mean nothing: differences expected"
+    return f"not the README's run ({', '.join(changed)}): differences expected" if changed else ""
 
 
 def trained_steps(report: dict) -> str:
@@ -252,6 +263,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out / "results.md").write_text(title + "\n".join(tables))
     if len(tables) > 1:  # each was printed as its control finished; together again for a long run
         print("\n".join(tables))
+    if args.task == "JamDrag-v0" and "stiffness" in report["modes"]:  # the run the README quotes
+        for line in compare("main", main_job_values(report["modes"]["stiffness"]), caveat=readme_caveat(args)):
+            print(line)
     figures = "settled_K.png, first_decisions.png, constant_returns.png, " if has_prior(env_kwargs) else ""
     print(f"total {report['wall_seconds'] / 60:.1f} min; results in {out}/results.md, results.json, {figures}"
           f"forces_*.png, ppo_*/learning_curve.png")

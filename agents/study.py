@@ -42,6 +42,7 @@ from .baselines import run_episodes
 from .cli import check_out_dir, check_positive, claim_results_dir, task_env_kwargs, tool_main, write_json_atomic
 from .evaluate import EVAL_SEED, evaluate, evaluation_media, oracle_settings, summarise, tune_baselines
 from .models import PolicyController
+from .published import compare, study_values
 from .train_ppo import train
 
 STUDY_FILE = "study.json"
@@ -325,6 +326,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out / "study.md").write_text(text)
     plot_study(report, out)
     print(text)
+    if args.task == "JamDrag-v0" and "stiffness" in report["controls"]:  # the study the README quotes
+        quoted = {"seeds": 5, "timesteps": 1_000_000, "episodes": 64, "tune_episodes": 4, "oracle_horizon": None}
+        changed = [f"--{k.replace('_', '-')}" for k, v in quoted.items() if getattr(args, k) != v]
+        changed += ["--env-kwarg"] * bool(args.env_kwarg)
+        caveat = f"not the README's study ({', '.join(changed)}): differences expected" if changed else ""
+        for line in compare("study", study_values(report["controls"]["stiffness"]), caveat=caveat):
+            print(line)
     print(f"study in {out}: study.md, study.json, study_*.png ({report['wall_seconds'] / 60:.1f} min)")
     return 0
 
