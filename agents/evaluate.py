@@ -312,9 +312,12 @@ def markdown_table(results: dict[str, Any]) -> str:
     where = (f", each in one of {len(set(results['strata']))} held-out media log-spaced over the prior"
              if prior else "")
     across = [name for name, r in results["controllers"].items() if r.get("interval") == "across media"]
-    bootstrap = "a bootstrap within each medium" + (
-        f" (across the media for {', '.join(across)}: {'it has' if len(across) == 1 else 'they have'} a single "
-        f"episode in some medium)" if across else "")
+    if across and len(across) == len(results["controllers"]):
+        bootstrap = "a bootstrap across the media (a single episode in some medium)"
+    else:
+        bootstrap = "a bootstrap within each medium" + (
+            f" (across the media for {', '.join(across)}: {'it has' if len(across) == 1 else 'they have'} a "
+            f"single episode in some medium)" if across else "")
     lines = [f"Control `{results['control']}`: {results['episodes']} held-out episodes ({seeds}{where}) per "
              f"controller; 95% intervals from {bootstrap}; \"[exact]\": every resample gave the mean. \"Per "
              f"km\" is per 1000 cells of relative advance; slips, ranges and travels are in cells.", ""]

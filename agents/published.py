@@ -85,9 +85,9 @@ def main_job_figures(text: str) -> list[Figure]:
             # The label, right before its number ("PPO 522.7", not "PPO (one seed" nor "PPO's share").
             match = re.search(rf"(?<![\w']){re.escape(label)} ({FIGURE.pattern})", paragraph)
             if match is not None:
-                figures.append(Figure(_line_of(lines, match.start(1)), key, match.group(1)))
+                figures.append((match.start(1), Figure(_line_of(lines, match.start(1)), key, match.group(1))))
         if figures:
-            return figures
+            return [figure for _, figure in sorted(figures, key=lambda item: item[0])]  # in the README's order
     return []
 
 

@@ -37,8 +37,8 @@ def results(ppo=(522.74, 521.9, 523.46)):
 def test_the_readme_figures_are_read_with_their_lines(tmp_path):
     figures = main_job_figures(FAKE)
     assert [(f.line, f.key, f.text) for f in figures] == [
-        (5, ("share", "PPO"), "0.84 [0.82, 0.86]"), (4, ("returns", "PPO"), "522.7 [521.9, 523.5]"),
-        (5, ("returns", "best constant"), "490.4 [490.3, 490.6]"), (5, ("returns", "oracle"), "529.8")]
+        (4, ("returns", "PPO"), "522.7 [521.9, 523.5]"), (5, ("returns", "best constant"), "490.4 [490.3, 490.6]"),
+        (5, ("returns", "oracle"), "529.8"), (5, ("share", "PPO"), "0.84 [0.82, 0.86]")]
     study = {(f.line, f.key): f.text for f in study_figures(FAKE)}
     assert study == {(11, ("returns", "PPO")): "523.2 [522.8, 524.4]", (11, ("share", "PPO")): "0.86 [0.83, 0.89]",
                      (11, ("slip_per_spanning", "PPO")): "0.68", (11, ("terminated", "PPO")): "1%",
