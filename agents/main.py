@@ -55,8 +55,17 @@ from .zoo import Recipe
 BUDGETS = {"timesteps": (None, 4096), "episodes": (32, 2), "tune_episodes": (4, 1), "oracle_horizon": (None, 1)}
 
 
+def _no_interval(low: float | None, high: float | None) -> str | None:
+    """Why a verdict cannot rest on the interval ``[low, high]`` (missing, or of zero width), None if it can."""
+    if low is None or high is None or not (np.isfinite(low) and np.isfinite(high)):
+        return "no 95% interval on so few episodes"
+    if low == high:
+        return "a 95% interval of zero width: every resample gave the mean"
+    return None
+
+
 def _has_interval(m: dict) -> bool:
-    return all(x is not None and np.isfinite(x) for x in m["ci95"])
+    return _no_interval(*m["ci95"]) is None
 
 
 def _compare(a: dict, b: dict) -> str:
@@ -75,9 +84,9 @@ def _intervals(a: dict, b: dict) -> str:
 
 def _judged(subject: str, a: dict, name: str, b: dict, spec: str = ".1f") -> str:
     """``subject``'s mean against ``name``'s, judged by the 95% intervals; no verdict where one has none."""
-    if not (_has_interval(a) and _has_interval(b)):
-        return (f"{subject}, {a['mean']:{spec}}, against the {name}'s, {b['mean']:{spec}}: no verdict (no 95% "
-                f"interval on so few episodes)")
+    reason = _no_interval(*a["ci95"]) or _no_interval(*b["ci95"])
+    if reason is not None:
+        return f"{subject}, {a['mean']:{spec}}, against the {name}'s, {b['mean']:{spec}}: no verdict ({reason})"
     return (f"{subject}, {a['mean']:{spec}}, is {_compare(a, b)} the {name}'s, {b['mean']:{spec}} "
             f"({_intervals(a, b)})")
 
@@ -91,8 +100,9 @@ def _paired(subject: str, ra: dict, name: str, rb: dict, strata: list) -> str:
     m, lo, hi = stratified_mean_ci(diff, strata[:n])
     head = (f"{subject} return, {ra['mean']:.1f}, against the {name}'s on the same {n} episodes, "
             f"{np.nanmean(same):.1f} ({rb['mean']:.1f} on all {len(rb['values'])})")
-    if not (np.isfinite(lo) and np.isfinite(hi)):
-        return head + ": no verdict (no 95% interval on one episode)"
+    reason = _no_interval(lo, hi)
+    if reason is not None:
+        return f"{head}: no verdict ({reason})"
     judged = "higher than" if lo > 0 else "lower than" if hi < 0 else "not distinguishable from"
     return (f"{subject} return, {ra['mean']:.1f}, is {judged} the {name}'s on the same {n} episodes, "
             f"{np.nanmean(same):.1f} ({rb['mean']:.1f} on all {len(rb['values'])}): the paired difference is "
@@ -101,8 +111,8 @@ def _paired(subject: str, ra: dict, name: str, rb: dict, strata: list) -> str:
 
 def verdict(results: dict) -> list[str]:
     """Whole sentences on the learners against the baselines, judged by the 95% intervals; no verdict on a
-    missing interval.  A controller that played fewer episodes (the planner) is judged against the others on
-    the same episodes, by the interval of the paired difference.
+    missing interval or one of zero width.  A controller that played fewer episodes (the planner) is judged
+    against the others on the same episodes, by the interval of the paired difference.
 
     The shares of the bound's gain are stated under the table (``markdown_table``), not repeated here.
     """
@@ -110,7 +120,9 @@ def verdict(results: dict) -> list[str]:
     lines = []
     if "clairvoyant constant" in c and not (_has_interval(c["clairvoyant constant"]["returns"])
                                             and _has_interval(c["best constant"]["returns"])):
-        lines.append("Knowing the medium: no verdict (no 95% interval on so few episodes).")
+        a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
+        lines.append(f"The clairvoyant constant's return, {a['mean']:.1f}, against the best single constant's, "
+                     f"{b['mean']:.1f}: no verdict ({_no_interval(*a['ci95']) or _no_interval(*b['ci95'])}).")
     elif "clairvoyant constant" in c:
         a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
         gap = a["mean"] - b["mean"]

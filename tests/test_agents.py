@@ -480,3 +480,18 @@ def test_results_md_labels_units_intervals_and_the_oracle_on_its_own_episodes():
     assert "(no interval)" in markdown_table(results)
     report = {"modes": {"stiffness": {"training": {"num_timesteps": 1_003_520}}}}
     assert trained_steps(report) == "1,003,520 steps"
+
+
+def test_no_verdict_rests_on_a_zero_width_interval():
+    from agents.main import verdict
+
+    def controller(mean, low, high):
+        return {"returns": {"mean": mean, "ci95": [low, high], "values": [mean] * 4}, "episodes": 4}
+
+    results = {"strata": [0, 0, 1, 1], "controllers": {"PPO": controller(530.0, 530.0, 530.0),
+                                                       "best constant": controller(490.0, 489.0, 491.0),
+                                                       "clairvoyant constant": controller(528.0, 527.0, 529.0),
+                                                       "threshold rule": controller(283.0, 281.0, 285.0)}}
+    lines = verdict(results)
+    assert lines[0].startswith("Knowing the medium is worth 38.0 points")
+    assert all("no verdict (a 95% interval of zero width" in line for line in lines[1:]) and len(lines) == 3
