@@ -321,7 +321,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=docs["checkpoint_every"])
     parser.add_argument("--hyperparams", default=str(default.hyperparams), help=docs["hyperparams"])
     parser.add_argument("--tensorboard", action="store_true", help=docs["tensorboard"])
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar (in a terminal) nor progress lines (elsewhere)")
     parser.add_argument("--threads", type=int, default=default.torch_threads, help=docs["torch_threads"])
     args = parser.parse_args(argv)
     check_positive(parser, args, ("timesteps", "checkpoint_every", "threads"))

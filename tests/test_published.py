@@ -90,3 +90,22 @@ def test_the_main_job_says_when_it_is_not_the_run_the_readme_quotes():
     assert readme_caveat(args(timesteps=50_000, seed=1)) == ("not the README's run (--timesteps, --seed): "
                                                              "differences expected")
     assert "a smoke run" in readme_caveat(args(smoke=True, episodes=2))
+
+
+def test_the_study_compares_its_table_with_ppo_as_the_iqm_over_seeds(tmp_path):
+    from agents.published import study_values
+
+    readme = tmp_path / "README.md"
+    readme.write_text(FAKE)
+    reference = {"controllers": {"best constant": {"returns": metric(490.1, 489.9, 490.3),
+                                                   "slip_per_spanning": metric(0.96), "terminated": metric(0.0)}},
+                 "shares": {"bound": "clairvoyant constant"}}
+    result = {"reference": reference, "ppo_return_iqm": {"point": 523.2, "ci95": [522.8, 524.4]},
+              "ppo_share_of_gap": {"bound": "clairvoyant constant", "point": 0.86, "ci95": [0.83, 0.89]},
+              "ppo_slip_per_spanning_iqm": {"point": 0.68, "ci95": [0.6, 0.7]},
+              "ppo_terminated_iqm": {"point": 0.01, "ci95": [0.0, 0.02]}}
+    assert compare("study", study_values(result), readme=readme) == [
+        "README.md, the study's table: all 7 match this run"]
+    result["ppo_terminated_iqm"]["point"] = 0.031
+    assert compare("study", study_values(result), readme=readme)[1] == (
+        "  README.md line 11, PPO terminated: 1%; this run: 3%")
