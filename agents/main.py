@@ -93,32 +93,43 @@ def _judged(subject: str, a: dict, name: str, b: dict, spec: str = ".1f") -> str
 
 def _paired(subject: str, ra: dict, name: str, rb: dict, strata: list) -> str:
     """``subject``'s return against ``name``'s on the same (first ``n``) episodes, judged by the 95% interval
-    of the paired difference (a bootstrap within media, or across them with one episode per medium)."""
+    of the paired difference (a bootstrap within media, or across them with one episode per medium: the
+    media are the same for both, so their spread is no part of the difference)."""
     n = len(ra["values"])
     same = np.asarray(rb["values"][:n], dtype=float)
     diff = np.asarray(ra["values"], dtype=float) - same
     m, lo, hi = stratified_mean_ci(diff, strata[:n])
-    head = (f"{subject} return, {ra['mean']:.1f}, against the {name}'s on the same {n} episodes, "
-            f"{np.nanmean(same):.1f} ({rb['mean']:.1f} on all {len(rb['values'])})")
+    theirs = (f"the {name}'s, {rb['mean']:.1f}" if n == len(rb["values"]) else
+              f"the {name}'s on the same {n} episodes, {np.nanmean(same):.1f} ({rb['mean']:.1f} on all "
+              f"{len(rb['values'])})")
     reason = _no_interval(lo, hi)
     if reason is not None:
-        return f"{head}: no verdict ({reason})"
+        return f"{subject} return, {ra['mean']:.1f}, against {theirs}: no verdict ({reason})"
     judged = "higher than" if lo > 0 else "lower than" if hi < 0 else "not distinguishable from"
-    return (f"{subject} return, {ra['mean']:.1f}, is {judged} the {name}'s on the same {n} episodes, "
-            f"{np.nanmean(same):.1f} ({rb['mean']:.1f} on all {len(rb['values'])}): the paired difference is "
+    return (f"{subject} return, {ra['mean']:.1f}, is {judged} {theirs}: the paired difference is "
             f"{ci_text(m, lo, hi)} (95% interval, a bootstrap {interval_kind(strata[:n])})")
 
 
 def verdict(results: dict) -> list[str]:
     """Whole sentences on the learners against the baselines, judged by the 95% intervals; no verdict on a
     missing interval or one of zero width.  A controller that played fewer episodes (the planner) is judged
-    against the others on the same episodes, by the interval of the paired difference.
+    against the others on the same episodes, by the interval of the paired difference; so is every one when
+    some medium holds a single episode (the intervals are then across media, and the media are shared).
 
     The shares of the bound's gain are stated under the table (``markdown_table``), not repeated here.
     """
     c = results["controllers"]
     lines = []
-    if "clairvoyant constant" in c and not (_has_interval(c["clairvoyant constant"]["returns"])
+    # Without two episodes in every medium the intervals are across the media, whose spread every controller
+    # shares: the controllers are then compared by their paired differences.
+    paired = interval_kind(results["strata"]) == "across media"
+    if "clairvoyant constant" in c and paired:
+        a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
+        gap = a["mean"] - b["mean"]
+        lines.append(f"Knowing the medium is worth {gap:.1f} points ({100 * gap / abs(b['mean']):.1f}% of the best "
+                     f"constant's return): "
+                     + _paired("the clairvoyant constant's", a, "best single constant", b, results["strata"]) + ".")
+    elif "clairvoyant constant" in c and not (_has_interval(c["clairvoyant constant"]["returns"])
                                             and _has_interval(c["best constant"]["returns"])):
         a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
         lines.append(f"The clairvoyant constant's return, {a['mean']:.1f}, against the best single constant's, "
@@ -134,7 +145,7 @@ def verdict(results: dict) -> list[str]:
         for name in ("best constant", "threshold rule"):
             ra, rb = c[learner]["returns"], c[name]["returns"]
             subject = "PPO's" if learner == "PPO" else f"The {learner}'s"
-            if len(ra["values"]) != len(rb["values"]):  # the planner plays fewer episodes: on the same ones
+            if paired or len(ra["values"]) != len(rb["values"]):  # the planner plays fewer: on the same ones
                 lines.append(_paired(subject, ra, name, rb, results["strata"]) + ".")
                 continue
             line = _judged(f"{subject} return", ra, name, rb)

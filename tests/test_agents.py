@@ -495,3 +495,28 @@ def test_no_verdict_rests_on_a_zero_width_interval():
     lines = verdict(results)
     assert lines[0].startswith("Knowing the medium is worth 38.0 points")
     assert all("no verdict (a 95% interval of zero width" in line for line in lines[1:]) and len(lines) == 3
+
+
+def test_one_episode_per_medium_is_judged_by_paired_differences():
+    """With one episode in each medium every interval is across the media, whose spread all controllers share:
+    judged by overlap, a constant 38-point gain in every medium read as "not distinguishable"."""
+    from agents.aggregate import stratified_mean_ci
+    from agents.main import verdict
+
+    strata = list(range(16))
+    media_effect = np.linspace(-150.0, 150.0, 16)  # the same in every controller's episodes
+
+    def controller(level):
+        values = list(level + media_effect + np.random.default_rng(int(level)).normal(0, 1, 16))
+        m, lo, hi = stratified_mean_ci(values, strata)
+        return {"returns": {"mean": m, "ci95": [lo, hi], "values": values}, "episodes": 16}
+
+    c = {"best constant": controller(490.0), "clairvoyant constant": controller(528.0), "PPO": controller(520.0),
+         "threshold rule": controller(519.0)}
+    assert c["best constant"]["returns"]["ci95"][1] > c["clairvoyant constant"]["returns"]["ci95"][0]  # overlap
+    lines = verdict({"strata": strata, "controllers": c})
+    assert lines[0].startswith("Knowing the medium is worth")
+    assert "is higher than the best single constant's" in lines[0]
+    assert "the paired difference is" in lines[0] and "a bootstrap across media" in lines[0]
+    assert "PPO's return" in lines[1] and "is higher than the best constant's" in lines[1]
+    assert "the threshold rule's" in lines[2] and "the paired difference is" in lines[2] and len(lines) == 3
