@@ -206,7 +206,7 @@ def test_the_main_job_writes_each_control_as_it_finishes(tmp_path, monkeypatch, 
         return {"control": control, "controllers": {}, "seconds": {}}
 
     monkeypatch.setattr(job, "tune_baselines", lambda kwargs, **_: {"constant": {}, "rule": {}})
-    monkeypatch.setattr(job, "train", lambda **_: {"interrupted": False})
+    monkeypatch.setattr(job, "train", lambda **_: {"interrupted": False, "num_timesteps": 4096})
     monkeypatch.setattr(job, "oracle_settings", lambda *a: (None, None))
     monkeypatch.setattr(job, "evaluate", fake_evaluate)
     monkeypatch.setattr(job, "plot_traces", lambda *a: None)
@@ -219,5 +219,5 @@ def test_the_main_job_writes_each_control_as_it_finishes(tmp_path, monkeypatch, 
     report = json.loads((out / "results.json").read_text())
     assert list(report["modes"]) == ["stiffness"]
     text = (out / "results.md").read_text()
-    assert "## Control: stiffness" in text and "table of stiffness" in text
+    assert "## Control: stiffness" in text and "table of stiffness" in text and "PPO (4,096 steps)" in text
     assert "Finished 1 of 3 controls (stiffness); not (yet): velocity, both." in text
