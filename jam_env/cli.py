@@ -73,7 +73,8 @@ DEMO_MAX_WORK = 2e8
 @subcommand("reproduce", help="reproduce the paper's Figs. 2-3 and check every claim")
 def _reproduce_args(parser: argparse.ArgumentParser) -> Runner:
     parser.description = ("Run the experiments behind Figs. 2a-e and 3a-b of Kahng et al. (2001), save one "
-                          "PNG per figure and DIR/results.json, and print the claims table.")
+                          "PNG per figure and DIR/results.json, and print the claims table. Exits 0 when every "
+                          "claim passes, 3 when one fails, 1 on an error.")
     parser.add_argument("--out", type=output_dir, default=Path("runs/reproduce"), metavar="DIR",
                         help="output directory, created with its parents if missing (default: %(default)s)")
     parser.add_argument("--quick", action="store_true", help="small samples (for tests, < 20 s)")
@@ -88,8 +89,14 @@ def _reproduce_args(parser: argparse.ArgumentParser) -> Runner:
     return _reproduce_run
 
 
+#: ``reproduce``'s exit code when the run finished but a claim of the table failed (the table says which);
+#: distinct from an error (1, or 2 for a bad argument) and from Ctrl-C (130).
+CLAIM_FAILED = 3
+
+
 def _reproduce_run(args: argparse.Namespace) -> int:
-    """Every failure is one ``error:`` line (exit 1 or 2); Ctrl-C exits 130 with one line."""
+    """Every failure is one ``error:`` line (exit 1 or 2); Ctrl-C exits 130 with one line; a finished run
+    exits 0 when every claim passes and :data:`CLAIM_FAILED` (3) when one fails."""
     require("paper", f"{args._prog} reproduce")
     try:
         from .paper.analysis.executors import make_executor
@@ -116,8 +123,16 @@ def _reproduce_run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    # The progress bars rewrite one line of stderr with carriage returns and leave it without a newline;
+    # end it, so that the table starts on a line of its own where stdout and stderr share a log.
+    if not sys.stderr.isatty():
+        print(file=sys.stderr, flush=True)
     print_report(doc)
     print(f"results: {args.out / RESULTS}")
+    failed = [row["what"] for row in doc["claims"] if not row["pass"]]
+    if failed:
+        print(f"{len(failed)} claim(s) failed: {'; '.join(failed)} (exit {CLAIM_FAILED})", file=sys.stderr)
+        return CLAIM_FAILED
     return 0
 
 
@@ -132,8 +147,8 @@ def _one_line(err: BaseException) -> str:
 def _demo_args(parser: argparse.ArgumentParser) -> Runner:
     parser.description = ("Simulate the paper's scene (f0=g0=0.5, g1=0.7, K=k0=v=dt=1, d=1), print the mean "
                           "force, the sawtooth period and avalanche counts, and save DIR/sawtooth.png.")
-    parser.add_argument("--out", type=output_dir, required=True, metavar="DIR",
-                        help="output directory (created with its parents if missing)")
+    parser.add_argument("--out", type=output_dir, default=Path("runs/demo"), metavar="DIR",
+                        help="output directory, created with its parents if missing (default: %(default)s)")
     parser.add_argument("--H", type=positive_int, default=1000, help="depth in cells (default: %(default)s)")
     parser.add_argument("--d", type=positive_int, default=1, help="width in cells (default: %(default)s)")
     parser.add_argument("--steps", type=positive_int, default=None,
@@ -201,7 +216,8 @@ def _cache_args(parser: argparse.ArgumentParser) -> Runner:
                           "compiling); --clear deletes them, e.g. before 'pip uninstall jam_env'.")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--warm", action="store_true",
-                       help="compile every kernel of gym.make, make_vec, Simulator, simulate now (25-40 s, 2 cores)")
+                       help="compile every kernel of gym.make, make_vec, Simulator, simulate now (13-14 s into an "
+                            "empty cache on an idle 2-core machine, longer on a busy one)")
     group.add_argument("--clear", action="store_true", help="delete the cached kernels of every version")
     return _cache_run
 
@@ -216,8 +232,10 @@ def _cache_run(args: argparse.Namespace) -> int:
         if _cache.CACHE_DIR is None:
             raise SystemExit("error: no writable directory for the kernel cache; set JAM_ENV_CACHE_DIR")
         t0 = time.perf_counter()
+        loaded = _loaded_count()
         compiled = _cache.warm()
-        print(f"warm: {compiled} kernels compiled, the others loaded from the cache, in "
+        loaded = _loaded_count() - loaded
+        print(f"warm: {compiled} kernels compiled, {loaded} loaded from the cache, in "
               f"{time.perf_counter() - t0:.1f} s")
     for root in _cache.roots():
         files = _cache.cache_files(root)
@@ -227,6 +245,16 @@ def _cache_run(args: argparse.Namespace) -> int:
             size = sum(p.stat().st_size for p in files)
             print(f"{root}: {len(files)} files, {size / 1e6:.1f} MB")
     return 0
+
+
+def _loaded_count() -> int:
+    """Kernels of this package loaded from the cache (cache hits) so far in this process."""
+    from numba.core.registry import CPUDispatcher
+
+    dispatchers = {id(value): value for name, module in list(sys.modules.items())
+                   if module is not None and (name == "jam_env" or name.startswith("jam_env."))
+                   for value in vars(module).values() if isinstance(value, CPUDispatcher)}
+    return sum(sum(d.stats.cache_hits.values()) for d in dispatchers.values())
 
 
 # ----------------------------------------------------------------------- main

@@ -1,5 +1,6 @@
 """The argparse CLI: help, the demo subcommand, clear errors, the registry."""
 
+import json
 import subprocess
 import sys
 
@@ -22,7 +23,7 @@ def test_each_entry_point_names_itself(capsys):
             run(["demo", "--help"])
         assert capsys.readouterr().out.startswith(f"usage: {prog} demo ")
         with pytest.raises(SystemExit):
-            run(["demo"])
+            run(["demo", "--H", "0"])
         assert capsys.readouterr().err.startswith(f"usage: {prog} demo ")
 
 
@@ -35,7 +36,6 @@ def test_subcommand_help(name, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["demo"], "--out"),
     (["demo", "--out", "x", "--H", "0"], "positive integer"),
     (["reproduce", "--workers", "-2"], "positive integer"),
     (["reproduce", "--executor", "mpi"], "invalid choice"),
@@ -55,6 +55,52 @@ def test_demo_writes_summary_and_figure(tmp_path, capsys):
     assert "mean force" in text and "period" in text and "avalanches" in text
     png = tmp_path / "sawtooth.png"
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_demo_writes_into_runs_demo_by_default(tmp_path, monkeypatch, capsys):
+    """Like ``reproduce`` (``runs/reproduce``), ``demo`` needs no ``--out``: ``runs/demo`` of the working directory."""
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["demo", "--H", "50", "--steps", "20000"]) == 0
+    assert (tmp_path / "runs" / "demo" / "sawtooth.png").is_file()
+    assert "figure: runs/demo/sawtooth.png" in capsys.readouterr().out
+
+
+def _fake_reproduction(monkeypatch, passes):
+    """``reproduce`` replaced by a finished run whose claims pass or fail as ``passes`` says."""
+    from jam_env.paper import reproduce as rp
+    from jam_env.paper.analysis import executors
+
+    claims = [{"key": f"c{i}", "figure": "2a", "what": f"claim {i}", "paper": 1.0, "ours": 1.0, "stderr": 0.1,
+               "p": None, "n": 3, "tol": 0.1, "kind": "abs", "pass": ok} for i, ok in enumerate(passes)]
+    monkeypatch.setattr(rp, "reproduce", lambda out, **kwargs: {"claims": claims})
+    monkeypatch.setattr(rp, "print_report", lambda doc: print(rp.format_table(doc["claims"])))
+    monkeypatch.setattr(executors, "make_executor", lambda *args, **kwargs: executors.SerialExecutor(False))
+
+
+@pytest.mark.parametrize("passes, code", [((True, True), 0), ((True, False), 3)])
+def test_reproduce_exit_code_says_whether_every_claim_passed(passes, code, tmp_path, monkeypatch, capsys):
+    pytest.importorskip("scipy")
+    _fake_reproduction(monkeypatch, passes)
+    assert cli.main(["reproduce", "--out", str(tmp_path / "out")]) == code
+    err = capsys.readouterr().err
+    assert ("1 claim(s) failed: claim 1 (exit 3)" in err) == (code != 0), err
+
+
+def test_reproduce_table_starts_on_its_own_line_in_a_shared_log(tmp_path):
+    """stdout and stderr into one log: the progress bars' carriage-return line ends before the claim table,
+    and the exit code is 0 exactly when every claim of results.json passed."""
+    pytest.importorskip("scipy")
+    out = tmp_path / "out"
+    run = subprocess.run([sys.executable, "-m", "jam_env", "reproduce", "--quick", "--no-figures", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=600)
+    header = "| claim | fig. | paper | ours ± s.e. | n | tolerance | result |"
+    assert header in run.stdout.splitlines(), run.stdout[-3000:]
+    claims = json.loads((out / "results.json").read_text())["claims"]
+    assert run.returncode == (0 if all(c["pass"] for c in claims) else 3), run.stdout[-3000:]
+    for row in claims:  # a likelihood ratio's row shows its p-value, not a standard error
+        assert (row["kind"] == "negative") == (row["stderr"] is None), row
+    r_rows = [line for line in run.stdout.splitlines() if line.startswith("| soft grains: R")]
+    assert len(r_rows) == 2 and all(" ± " not in row.split("|")[4] and "p = " in row for row in r_rows), r_rows
 
 
 def test_output_directories_are_created_with_their_parents(tmp_path):

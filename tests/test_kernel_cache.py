@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -123,9 +125,37 @@ def _unprivileged() -> list[str]:
     check = subprocess.run([*user, sys.executable, "-c", "import numpy, numba, gymnasium"], capture_output=True,
                            text=True, cwd="/", env={"PATH": os.environ.get("PATH", "")})
     if check.returncode:
-        pytest.skip(f"the unprivileged user cannot import this interpreter's packages: "
-                    f"{check.stderr.strip().splitlines()[-1:]}")
+        import numpy
+
+        closed = closed_directory(Path(numpy.__file__))
+        cause = (f"{closed} is not searchable by other users (mode {closed.stat().st_mode & 0o777:o}, e.g. a "
+                 f"directory made by mktemp -d); 'chmod o+rx {closed}' lets these tests run" if closed else
+                 f"its import failed: {' '.join(check.stderr.strip().splitlines()[-1:])}")
+        pytest.skip(f"the unprivileged user 65534 cannot import this interpreter's packages: {cause}")
     return user
+
+
+def closed_directory(path: Path) -> Path | None:
+    """The outermost directory above ``path`` that other users cannot enter (no ``o+x``), or None."""
+    for parent in reversed(path.resolve().parents):
+        if not parent.stat().st_mode & stat.S_IXOTH:
+            return parent
+    return None
+
+
+def test_the_skip_reason_names_the_directory_that_blocks_the_unprivileged_user(tmp_path):
+    """Where the probes as user 65534 skip (a checkout or venv under a private directory), the reason
+    names the directory and how to open it, not only the import error the probe met."""
+    private = tmp_path / "private"
+    (private / "venv" / "lib").mkdir(parents=True)
+    target = private / "venv" / "lib" / "numpy.py"
+    target.write_text("")
+    os.chmod(tmp_path, 0o755)
+    os.chmod(private, 0o700)
+    above = next((p for p in reversed(tmp_path.resolve().parents) if not p.stat().st_mode & stat.S_IXOTH), None)
+    assert closed_directory(target) == (above or private)
+    os.chmod(private, 0o755)
+    assert closed_directory(target) == above
 
 
 @pytest.mark.parametrize("tmp_writable", [False, True], ids=["no-writable-dir", "temp-fallback"])
@@ -419,8 +449,14 @@ def test_cache_warm_leaves_nothing_to_compile(tmp_path):
     warm = subprocess.run([sys.executable, "-m", "jam_env", "cache", "--warm"], capture_output=True, text=True,
                           cwd=ROOT, env=env, timeout=600)
     assert warm.returncode == 0, warm.stderr
-    assert "kernels compiled" in warm.stdout and notices(warm.stderr) == 1
+    assert notices(warm.stderr) == 1
+    compiled, loaded = map(int, re.search(r"warm: (\d+) kernels compiled, (\d+) loaded from the cache",
+                                          warm.stdout).groups())
+    assert compiled > 0 and loaded == 0, warm.stdout  # an empty cache: nothing was loaded from it
     assert "could not save" not in warm.stderr and "Cannot cache" not in warm.stderr, warm.stderr  # all cacheable
+    again = subprocess.run([sys.executable, "-m", "jam_env", "cache", "--warm"], capture_output=True, text=True,
+                           cwd=ROOT, env=env, timeout=600)
+    assert re.search(r"warm: 0 kernels compiled, [1-9]\d* loaded from the cache", again.stdout), again.stdout
     run = subprocess.run([sys.executable, "-c", WARM_CHECK], capture_output=True, text=True, cwd=ROOT, env=env,
                          timeout=300)
     assert run.returncode == 0, run.stderr

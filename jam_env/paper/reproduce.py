@@ -94,8 +94,10 @@ def _claim_row(claim: dict[str, Any], entry: dict[str, Any], quick: bool) -> dic
         ok = (value - claim["paper"]) / err >= tol if err > 0 else False
     else:  # "negative": a likelihood ratio that must favour the exponential
         ok = value < 0 and entry.get("p", 1.0) < tol
+    if kind == "negative":  # a likelihood ratio has a p-value, not a standard error
+        err = math.nan
     return {"key": claim["key"], "figure": claim["figure"], "what": claim["what"],
-            "paper": claim["paper"], "ours": value, "stderr": err, "n": entry.get("n"),
+            "paper": claim["paper"], "ours": value, "stderr": err, "p": entry.get("p"), "n": entry.get("n"),
             "tol": tol, "kind": kind, "pass": bool(ok)}
 
 
@@ -201,11 +203,14 @@ def _fmt(x: Any, digits: int = 3) -> str:
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
-    """The claims table as Markdown."""
+    """The claims table as Markdown (a likelihood ratio's row gives R and its p-value, no standard error)."""
     lines = ["| claim | fig. | paper | ours ± s.e. | n | tolerance | result |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
-        ours = f"{_fmt(r['ours'])} ± {_fmt(r['stderr'])}"
+        if r["kind"] == "negative":
+            ours = f"R = {_fmt(r['ours'])}, p = {_fmt(r.get('p'))}"
+        else:
+            ours = f"{_fmt(r['ours'])} ± {_fmt(r['stderr'])}"
         kind = r["kind"]
         if kind == "abs":
             tol = f"± {_fmt(r['tol'])}"
