@@ -205,8 +205,8 @@ _warned: set[str] = set()
 _compiling_noticed = False
 
 #: The one line printed when this process starts compiling (``{dir}``: the cache directory).
-COMPILE_NOTICE = ("jam_env: compiling numba kernels, once per version of jam_env (about 15 s before the first "
-                  "env step and 25 s for all of them on an idle 2-core machine, up to twice that on a busy one); "
+COMPILE_NOTICE = ("jam_env: compiling numba kernels, once per version of jam_env (about 8 s before the first "
+                  "env step and 13-14 s for all of them on an idle 2-core machine, longer on a busy one); "
                   "cached in {dir}. 'python -m jam_env cache --warm' compiles them all ahead.")
 
 
