@@ -10,20 +10,28 @@ STAMP := $(VENV)/.installed
 # seconds, as CI runs it) or `make run RUN_ARGS="--task JamDragStroke-v0 --control velocity --timesteps 50000"`.
 RUN_ARGS ?=
 
+# Where step 3 gets PyTorch.  Empty (the default): pip's configured index, as for every other package.  On
+# Linux the public index's torch==2.13.0 is the CUDA build (a wheel of about 0.5 GB that pulls well over 1 GB of
+# CUDA libraries); on a machine without a GPU, set it to PyTorch's CPU wheel index, the --index-url that PyTorch's
+# own installation instructions give for Linux, pip and CPU:  make run TORCH_INDEX_URL=<that URL>  (before the
+# first install, or after `make clean`: the install runs once).
+TORCH_INDEX_URL ?=
+
 # One line per phase: pip itself stays quiet, and the whole install downloads about 2.2 GB.
 $(STAMP): pyproject.toml
 	@echo "== install 1/4: creating the virtual environment $(VENV) with $(PYTHON)"
 	$(PYTHON) -m venv $(VENV)
 	@echo "== install 2/4: upgrading pip"
 	$(PY) -m pip install --quiet --upgrade pip
-	@echo "== install 3/4: PyTorch 2.13.0, CPU build (first, so that nothing else pulls a CUDA build)"
-	$(PY) -m pip install --quiet torch==2.13.0
+	@echo "== install 3/4: PyTorch 2.13.0 from $(or $(TORCH_INDEX_URL),pip's configured index) (first, so that" \
+	      "the later steps keep this build; TORCH_INDEX_URL chooses the index)"
+	$(PY) -m pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX_URL),--index-url $(TORCH_INDEX_URL))
 	@echo "== install 4/4: jam_env (editable) with every extra: stable-baselines3, Ray and RLlib's dependencies," \
 	      "TorchRL, Dask, SciPy, matplotlib, pytest; the largest step, several minutes (about 2.2 GB in all)"
 	$(PY) -m pip install --quiet -e '.[train,paper,render,dev,ray]'
 	touch $(STAMP)
-	@echo "== installed into $(VENV); the first use compiles the numba kernels once (15-40 s; all of them ahead:" \
-	      "'$(PY) -m jam_env cache --warm')"
+	@echo "== installed into $(VENV); the first use compiles the numba kernels once (about 8 s before the first" \
+	      "env step, 13-14 s for all of them on an idle 2-core machine; all of them ahead: '$(PY) -m jam_env cache --warm')"
 
 install: $(STAMP)
 
