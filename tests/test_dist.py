@@ -1,8 +1,10 @@
-"""The built wheel: what it contains, and that it runs with the core dependencies alone.
+"""The install text of docs/usage.md, as written: from a clone, and the wheel built there (what it contains,
+and that it runs with the core dependencies alone); RL-Zoo from that wheel.
 
-These build the wheel and install it into fresh virtual environments from the
+These build the wheel and install into fresh virtual environments from the
 package index, so they need the network and 1-3 minutes each; they run with
-``make check-dist`` (CI does), and are skipped otherwise.
+``make check-dist`` (CI does), and are skipped otherwise.  The commands come
+from docs/usage.md's blocks marked ``<!-- check-dist: NAME -->``.
 """
 
 from __future__ import annotations
@@ -72,28 +74,60 @@ print(json.dumps({
 """
 
 
+def check_dist_block(name: str) -> list[list[str]]:
+    """The commands of docs/usage.md's bash block marked ``<!-- check-dist: name -->``, split as a shell
+    splits them, comments dropped."""
+    text = (ROOT / "docs" / "usage.md").read_text()
+    (block,) = re.findall(rf"<!-- check-dist: {name} -->\n```bash\n(.*?)```", text, re.S)
+    return [words for words in (shlex.split(line, comments=True) for line in block.splitlines()) if words]
+
+
+def install_block() -> tuple[list[str], list[str], list[str], list[str]]:
+    """docs/usage.md's install: from the clone, with an extra, the wheel's build and its install."""
+    from_clone, with_extra, build, install = check_dist_block("install")
+    return from_clone, with_extra, build, install
+
+
+def pip(python: str | Path, words: list[str]) -> list[str]:
+    """A documented ``pip ...`` command, run by ``python -m pip`` quietly."""
+    assert words[0] == "pip", words
+    return [str(python), "-m", "pip", words[1], "--quiet", "--disable-pip-version-check", *words[2:]]
+
+
+def copy_of_the_clone(dest: Path) -> Path:
+    """The checkout's files as a fresh clone has them (no venv, no build output, no caches)."""
+    shutil.copytree(ROOT, dest, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "runs", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache", ".ruff_cache"))
+    return dest
+
+
 @pytest.fixture(scope="session")
 def wheel(tmp_path_factory) -> Path:
-    """Build the wheel from a copy of the checkout (nothing is written into the checkout), once for all
-    the test processes of a run: under pytest-xdist the workers share the first one's build."""
+    """Build the wheel as docs/usage.md says, in a copy of the checkout (nothing is written into the checkout),
+    once for all the test processes of a run: under pytest-xdist the workers share the first one's build."""
     from filelock import FileLock  # the dev extra
 
     shared = tmp_path_factory.getbasetemp()
     if os.environ.get("PYTEST_XDIST_WORKER"):
         shared = shared.parent  # the run's directory, above each worker's own
     tmp = shared / "jam-env-wheel"
+    _, _, build, install = install_block()
+    (pattern,) = [word for word in install[2:] if word.endswith(".whl")]
     with FileLock(str(tmp) + ".lock"):
-        built = sorted((tmp / "dist").glob("jam_env-*.whl"))
+        src = tmp / "src"
+        built = sorted(src.glob(pattern))
         if built:
             return built[0]
-        src = tmp / "src"
-        shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-            ".git", ".venv", "runs", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache", ".ruff_cache"))
-        out = tmp / "dist"
-        subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--wheel-dir", str(out),
-                        str(src)], check=True, timeout=300)
-        (path,) = out.glob("jam_env-*.whl")
+        shutil.rmtree(src, ignore_errors=True)
+        copy_of_the_clone(src)
+        subprocess.run(pip(sys.executable, build), check=True, timeout=300, cwd=src)
+        (path,) = src.glob(pattern)
         return path
+
+
+def wheel_install(wheel: Path, words: list[str]) -> list[str]:
+    """A documented install line with the wheel's glob replaced by the wheel built here."""
+    return [str(wheel) if word.endswith(".whl") else word for word in words]
 
 
 def clean_env(tmp: Path) -> dict[str, str]:
@@ -103,20 +137,31 @@ def clean_env(tmp: Path) -> dict[str, str]:
     return env
 
 
-def fresh_venv(tmp: Path, wheel: Path, *pip_args: str) -> tuple[Path, dict]:
-    """A new venv with the wheel and its core dependencies only; returns its python and the smoke result."""
+def new_venv(tmp: Path) -> Path:
+    """A new, empty venv under ``tmp``; returns its python."""
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
-    python = venv / "bin" / "python"
-    subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check", str(wheel),
-                    *pip_args], check=True, timeout=600)
+    return venv / "bin" / "python"
+
+
+def smoke(python: Path, tmp: Path) -> dict:
+    """The plain env user's script, run from a neutral directory; returns what it reports."""
     work = tmp / "work"
-    work.mkdir()
-    env = clean_env(tmp)
+    work.mkdir(exist_ok=True)
     script = SMOKE.replace("OPTIONAL_NAMES", repr(OPTIONAL))
-    run = subprocess.run([str(python), "-c", script], capture_output=True, text=True, timeout=600, cwd=work, env=env)
+    run = subprocess.run([str(python), "-c", script], capture_output=True, text=True, timeout=600, cwd=work,
+                         env=clean_env(tmp))
     assert run.returncode == 0, run.stderr
-    return python, json.loads(run.stdout.splitlines()[-1])
+    return json.loads(run.stdout.splitlines()[-1])
+
+
+def fresh_venv(tmp: Path, wheel: Path, *pip_args: str) -> tuple[Path, dict]:
+    """A new venv with the wheel and its core dependencies only, installed by docs/usage.md's line; returns
+    its python and the smoke result."""
+    python = new_venv(tmp)
+    *_, install = install_block()
+    subprocess.run([*pip(python, wheel_install(wheel, install)), *pip_args], check=True, timeout=600)
+    return python, smoke(python, tmp)
 
 
 @needs_dist
@@ -138,8 +183,38 @@ def test_wheel_has_only_the_jam_env_package(wheel):
 
 
 @needs_dist
+def test_install_from_a_clone_runs_the_env(tmp_path):
+    """docs/usage.md's first two lines in a copy of the clone: ``pip install .`` brings the env and the core
+    dependencies alone; ``pip install '.[paper]'`` adds what its extra names."""
+    from_clone, with_extra, _, _ = install_block()
+    clone = copy_of_the_clone(tmp_path / "clone")
+    python = new_venv(tmp_path)
+    subprocess.run(pip(python, from_clone), check=True, timeout=600, cwd=clone)
+    out = smoke(python, tmp_path)
+    assert "site-packages" in out["file"] and not any(out["importable"].values()), out
+    assert out["extra_message"] is not None
+    subprocess.run(pip(python, with_extra), check=True, timeout=900, cwd=clone)
+    out = smoke(python, tmp_path)
+    assert out["extra_message"] is None, out["extra_message"]  # jam_env.paper.reproduce imports
+    assert {name for name, found in out["importable"].items() if found} == {"scipy", "matplotlib", "powerlaw",
+                                                                            "tqdm"}, out["importable"]
+
+
+def test_the_install_text_is_what_check_dist_runs():
+    """The docs' install lines are the commands these tests run: from the clone, with an extra, the wheel."""
+    from_clone, with_extra, build, install = install_block()
+    assert from_clone == ["pip", "install", "."]
+    assert with_extra[:2] == ["pip", "install"] and with_extra[2].startswith(".[")
+    assert build[:2] == ["pip", "wheel"] and "--no-deps" in build and build[-1] == "."
+    assert install[:2] == ["pip", "install"] and [w for w in install[2:] if w.endswith(".whl")]
+    (out,) = [build[i + 1] for i, word in enumerate(build) if word == "--wheel-dir"]
+    assert all(word.startswith(f"{out}/jam_env-") for word in install[2:] if word.endswith(".whl"))
+
+
+@needs_dist
 def test_core_install_runs_the_env(wheel, tmp_path):
-    """``pip install jam_env`` alone: gym.make, reset, step, make_vec work; nothing optional came along."""
+    """The wheel alone (docs/usage.md's last install line): gym.make, reset, step, make_vec work; nothing
+    optional came along."""
     python, out = fresh_venv(tmp_path, wheel)
     assert "site-packages" in out["file"]
     assert not any(out["importable"].values()), out["importable"]
@@ -188,35 +263,28 @@ def test_constraints_match_declared_lower_bounds():
         assert pins[name].startswith(bound) and pins[name].removeprefix(bound) in ("", ".0"), (name, pins[name])
 
 
-def check_dist_block() -> list[str]:
-    """The lines of docs/usage.md's bash block marked ``<!-- check-dist -->`` (RL-Zoo from a wheel)."""
-    text = (ROOT / "docs" / "usage.md").read_text()
-    (block,) = re.findall(r"<!-- check-dist -->\n```bash\n(.*?)```", text, re.S)
-    return [line for line in block.splitlines() if line.strip()]
-
-
 def test_the_rl_zoo_command_of_the_docs_is_what_check_dist_runs():
-    install, train = check_dist_block()
-    assert shlex.split(install) == ["pip", "install", "jam_env", "rl_zoo3"]
-    assert shlex.split(train)[:3] == ["python", "-m", "rl_zoo3.train"] and "jam_env.hyperparams.ppo" in train
+    install, train, enjoy = check_dist_block("rl-zoo")
+    *_, wheel_line = install_block()
+    assert install[:3] == wheel_line[:3] and set(install[3:]) == {"rl_zoo3", "requests"}  # enjoy imports requests
+    assert train[:3] == ["python", "-m", "rl_zoo3.train"] and "jam_env.hyperparams.ppo" in train
+    assert enjoy[:3] == ["python", "-m", "rl_zoo3.enjoy"] and "--no-render" in enjoy
 
 
 @needs_dist
 def test_rl_zoo_trains_from_the_wheel_with_the_packaged_hyperparameters(wheel, tmp_path):
-    """docs/usage.md's two lines in a fresh venv (the wheel for ``jam_env``), for 4096 steps: RL-Zoo trains
-    with exactly the ``ppo.yml`` block that the package installs."""
+    """docs/usage.md's three lines in a fresh venv (the wheel built here, RL-Zoo at the tested release), for
+    4096 steps: RL-Zoo trains with exactly the ``ppo.yml`` block that the package installs, and its ``enjoy``
+    plays the trained agent."""
     yaml = pytest.importorskip("yaml")
-    install, train = check_dist_block()
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
-    python = venv / "bin" / "python"
-    pip = [str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check"]
-    subprocess.run([*pip, TORCH], check=True, timeout=1200)
-    packages = {"jam_env": str(wheel), "rl_zoo3": RL_ZOO}
-    subprocess.run([*pip, *(packages[name] for name in shlex.split(install)[2:])], check=True, timeout=1200)
+    install, train, enjoy = check_dist_block("rl-zoo")
+    python = new_venv(tmp_path)
+    subprocess.run(pip(python, ["pip", "install", TORCH]), check=True, timeout=1200)
+    pinned = [RL_ZOO if word == "rl_zoo3" else word for word in wheel_install(wheel, install)]
+    subprocess.run(pip(python, pinned), check=True, timeout=1200)
     work = tmp_path / "work"
     work.mkdir()
-    command = [str(python) if word == "python" else word for word in shlex.split(train)]
+    command = [str(python) if word == "python" else word for word in train]
     run = subprocess.run([*command, "-n", "4096", "--seed", "0", "--num-threads", "1", "--log-folder", "logs"],
                          capture_output=True, text=True, timeout=1200, cwd=work, env=clean_env(tmp_path))
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
@@ -227,3 +295,8 @@ def test_rl_zoo_trains_from_the_wheel_with_the_packaged_hyperparameters(wheel, t
     used = yaml.unsafe_load((saved / "JamDrag-v0" / "config.yml").read_text())  # RL-Zoo's own record
     packaged = yaml.safe_load((ROOT / "jam_env" / "hyperparams" / "ppo.yml").read_text())["JamDrag-v0"]
     assert dict(used) == packaged
+    command = [str(python) if word == "python" else word for word in enjoy]
+    run = subprocess.run([*command, "-n", "200", "--num-threads", "1"], capture_output=True, text=True,
+                         timeout=1200, cwd=work, env=clean_env(tmp_path))
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert "Loading " in run.stdout and "JamDrag-v0" in run.stdout, run.stdout[-3000:]

@@ -16,9 +16,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "usage.md"
-#: ``test``: run here; ``check-dist``: run by tests/test_dist.py in a fresh venv with the wheel;
-#: ``untested: why``: needs a library that no test environment has.
-BLOCK = re.compile(r"(?:<!-- (test|check-dist|untested: [^>]*) -->\n)?```(\w+)\n(.*?)```", re.S)
+#: ``test``: run here; ``check-dist: name``: run by tests/test_dist.py in fresh venvs (the install from a
+#: clone or the wheel, RL-Zoo from the wheel); ``untested: why``: needs a library that no test environment has.
+BLOCK = re.compile(r"(?:<!-- (test|check-dist: [\w-]+|untested: [^>]*) -->\n)?```(\w+)\n(.*?)```", re.S)
 
 
 def blocks() -> list[tuple[str | None, str, str]]:
@@ -99,3 +99,14 @@ def test_zoo_modules_hold_every_task_and_the_files_values():
         assert zoo["JamDrag-v0"] is not zoo["JamDragStroke-v0"]  # RL-Zoo edits the block it uses
     with pytest.raises(ValueError, match="no hyperparameters for 'dqn'"):
         hyperparams.path("dqn")
+
+
+def test_the_torchrl_block_runs_saved_as_a_script(tmp_path):
+    """TorchRL's ``GymEnv(..., num_envs=2)`` starts worker processes that import the main script again
+    (``spawn``): saved as a file and run, the block works only behind its ``__main__`` guard."""
+    pytest.importorskip("torchrl")
+    (code,) = [code for code in TESTED if "GymEnv(" in code]
+    script = tmp_path / "torchrl_example.py"
+    script.write_text(code)
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
