@@ -52,6 +52,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/engine_speed.py
 
+# Exits 3 when a claim of the table fails (0 when every claim passes, 1 on an error): README, "Paper reproduction".
 reproduce: $(STAMP)
 	$(PY) -m jam_env reproduce --out runs/reproduce
 
