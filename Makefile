@@ -52,7 +52,8 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/engine_speed.py
 
-# Exits 3 when a claim of the table fails (0 when every claim passes, 1 on an error): README, "Paper reproduction".
+# Exits 3 when a claim of the table fails that is not a known disagreement the docs explain (0 otherwise, 1 on an
+# error; --strict counts the known ones too): README, "Paper reproduction".
 reproduce: $(STAMP)
 	$(PY) -m jam_env reproduce --out runs/reproduce
 

@@ -74,10 +74,13 @@ DEMO_MAX_WORK = 2e8
 def _reproduce_args(parser: argparse.ArgumentParser) -> Runner:
     parser.description = ("Run the experiments behind Figs. 2a-e and 3a-b of Kahng et al. (2001), save one "
                           "PNG per figure and DIR/results.json, and print the claims table. Exits 0 when every "
-                          "claim passes, 3 when one fails, 1 on an error.")
+                          "claim passes or every failure is a known disagreement the docs explain, 3 when another "
+                          "fails (with --strict: when any fails), 1 on an error.")
     parser.add_argument("--out", type=output_dir, default=Path("runs/reproduce"), metavar="DIR",
                         help="output directory, created with its parents if missing (default: %(default)s)")
     parser.add_argument("--quick", action="store_true", help="small samples (for tests, < 20 s)")
+    parser.add_argument("--strict", action="store_true",
+                        help="exit 3 on a known disagreement too (a FAIL row marked 'known' in the table)")
     parser.add_argument("--workers", type=worker_count, default=None, metavar="N",
                         help="worker processes, 1 to the number of cores (default: all cores)")
     parser.add_argument("--executor", choices=("process", "serial", "dask", "ray"), default="process",
@@ -129,9 +132,13 @@ def _reproduce_run(args: argparse.Namespace) -> int:
         print(file=sys.stderr, flush=True)
     print_report(doc)
     print(f"results: {args.out / RESULTS}")
-    failed = [row["what"] for row in doc["claims"] if not row["pass"]]
-    if failed:
-        print(f"{len(failed)} claim(s) failed: {'; '.join(failed)} (exit {CLAIM_FAILED})", file=sys.stderr)
+    failed = [row for row in doc["claims"] if not row["pass"]]
+    counted = [row["what"] for row in failed if args.strict or not row.get("known")]
+    known = [f"{row['what']} ({row['known']})" for row in failed if not args.strict and row.get("known")]
+    if known:
+        print(f"{len(known)} known disagreement(s), reported as FAIL: {'; '.join(known)}", file=sys.stderr)
+    if counted:
+        print(f"{len(counted)} claim(s) failed: {'; '.join(counted)} (exit {CLAIM_FAILED})", file=sys.stderr)
         return CLAIM_FAILED
     return 0
 

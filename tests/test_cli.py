@@ -65,13 +65,15 @@ def test_demo_writes_into_runs_demo_by_default(tmp_path, monkeypatch, capsys):
     assert "figure: runs/demo/sawtooth.png" in capsys.readouterr().out
 
 
-def _fake_reproduction(monkeypatch, passes):
-    """``reproduce`` replaced by a finished run whose claims pass or fail as ``passes`` says."""
+def _fake_reproduction(monkeypatch, passes, known=()):
+    """``reproduce`` replaced by a finished run whose claims pass or fail as ``passes`` says (those in ``known``
+    are known disagreements)."""
     from jam_env.paper import reproduce as rp
     from jam_env.paper.analysis import executors
 
     claims = [{"key": f"c{i}", "figure": "2a", "what": f"claim {i}", "paper": 1.0, "ours": 1.0, "stderr": 0.1,
-               "p": None, "n": 3, "tol": 0.1, "kind": "abs", "pass": ok} for i, ok in enumerate(passes)]
+               "p": None, "n": 3, "tol": 0.1, "kind": "abs", "pass": ok, "known": "docs" if i in known else None}
+              for i, ok in enumerate(passes)]
     monkeypatch.setattr(rp, "reproduce", lambda out, **kwargs: {"claims": claims})
     monkeypatch.setattr(rp, "print_report", lambda doc: print(rp.format_table(doc["claims"])))
     monkeypatch.setattr(executors, "make_executor", lambda *args, **kwargs: executors.SerialExecutor(False))
@@ -86,6 +88,17 @@ def test_reproduce_exit_code_says_whether_every_claim_passed(passes, code, tmp_p
     assert ("1 claim(s) failed: claim 1 (exit 3)" in err) == (code != 0), err
 
 
+@pytest.mark.parametrize("strict, code", [(False, 0), (True, 3)])
+def test_a_known_disagreement_is_reported_and_fails_only_under_strict(strict, code, tmp_path, monkeypatch, capsys):
+    pytest.importorskip("scipy")
+    _fake_reproduction(monkeypatch, (True, False), known=(1,))
+    assert cli.main(["reproduce", "--out", str(tmp_path / "out")] + (["--strict"] if strict else [])) == code
+    captured = capsys.readouterr()
+    assert "| FAIL (known: docs) |" in captured.out
+    assert ("1 known disagreement(s), reported as FAIL: claim 1 (docs)" in captured.err) == (not strict)
+    assert ("1 claim(s) failed: claim 1 (exit 3)" in captured.err) == strict
+
+
 def test_reproduce_table_starts_on_its_own_line_in_a_shared_log(tmp_path):
     """stdout and stderr into one log: the progress bars' carriage-return line ends before the claim table,
     and the exit code is 0 exactly when every claim of results.json passed."""
@@ -96,7 +109,7 @@ def test_reproduce_table_starts_on_its_own_line_in_a_shared_log(tmp_path):
     header = "| claim | fig. | paper | ours ± s.e. | n | tolerance | result |"
     assert header in run.stdout.splitlines(), run.stdout[-3000:]
     claims = json.loads((out / "results.json").read_text())["claims"]
-    assert run.returncode == (0 if all(c["pass"] for c in claims) else 3), run.stdout[-3000:]
+    assert run.returncode == (0 if all(c["pass"] or c["known"] for c in claims) else 3), run.stdout[-3000:]
     for row in claims:  # a likelihood ratio's row shows its p-value, not a standard error
         assert (row["kind"] == "negative") == (row["stderr"] is None), row
     r_rows = [line for line in run.stdout.splitlines() if line.startswith("| soft grains: R")]

@@ -31,10 +31,13 @@ with needs_extra("paper", "jam_env.paper.experiment"):
     from .analysis.spectrum import peak_frequency, power_spectrum, tail_exponent
 
 
-def claim(key: str, figure: str, what: str, paper: float | str, tol: float, kind: str) -> dict[str, Any]:
+def claim(key: str, figure: str, what: str, paper: float | str, tol: float, kind: str,
+          known: str | None = None) -> dict[str, Any]:
     """One row of a figure's ``claims``: the result ``key``, the paper's figure, what it is, the paper's
-    value, the tolerance and how they compare (``Figure`` says what ``kind`` means)."""
-    return {"key": key, "figure": figure, "what": what, "paper": paper, "tol": tol, "kind": kind}
+    value, the tolerance and how they compare (``Figure`` says what ``kind`` means).  ``known`` names where
+    the docs explain a disagreement the row is known to show: it is still reported as a failure, but it does
+    not make ``reproduce`` exit 3 unless ``--strict``."""
+    return {"key": key, "figure": figure, "what": what, "paper": paper, "tol": tol, "kind": kind, "known": known}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -98,7 +98,7 @@ def _claim_row(claim: dict[str, Any], entry: dict[str, Any], quick: bool) -> dic
         err = math.nan
     return {"key": claim["key"], "figure": claim["figure"], "what": claim["what"],
             "paper": claim["paper"], "ours": value, "stderr": err, "p": entry.get("p"), "n": entry.get("n"),
-            "tol": tol, "kind": kind, "pass": bool(ok)}
+            "tol": tol, "kind": kind, "pass": bool(ok), "known": claim.get("known")}
 
 
 def analyse(budget: Budget, tasks: list[dict[str, Any]], results: list[dict[str, Any]],
@@ -220,8 +220,8 @@ def format_table(rows: list[dict[str, Any]]) -> str:
             tol = f"> paper + {r['tol']:g} s.e."
         else:
             tol = f"R < 0, p < {r['tol']:g}"
-        lines.append(f"| {r['what']} | {r['figure']} | {_fmt(r['paper'])} | {ours} | {r['n']} | {tol} | "
-                     f"{'pass' if r['pass'] else 'FAIL'} |")
+        result = "pass" if r["pass"] else f"FAIL (known: {r['known']})" if r.get("known") else "FAIL"
+        lines.append(f"| {r['what']} | {r['figure']} | {_fmt(r['paper'])} | {ours} | {r['n']} | {tol} | {result} |")
     return "\n".join(lines)
 
 

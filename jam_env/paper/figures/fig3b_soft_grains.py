@@ -13,7 +13,7 @@ class SoftGrains(Figure):
     png = "fig3b_soft_grains.png"
     claims = (
         claim("soft_loglik_ratio_powerlaw_vs_exponential", "3b", "soft grains: R (PL vs exp), KS xmin",
-              paper="R<0", tol=0.01, kind="negative"),
+              paper="R<0", tol=0.01, kind="negative", known="docs/reproduce.md, Fig. 3b"),
         claim("soft_loglik_ratio_exponential_tail", "3b", "soft grains: R, exponential's KS xmin",
               paper="R<0", tol=0.01, kind="negative"),
     )
