@@ -2,7 +2,8 @@
 
 Controllers: the PPO model (deterministic actions); on a task with a hidden medium
 (``JamDrag-v0``) the best single constant ``K`` and the clairvoyant constant that is told
-the medium and holds ``K*(k_t)`` (both from the constant table, ``agents.media``), and the
+the medium and holds ``K*(k_t)`` (both from the constant table, ``agents.media``), the
+identify-once rule (reads the medium from the reset observation, holds one ``K``) and the
 probe-then-commit rule; on the fixed scene (``JamDragStroke-v0``) the grid-swept best
 constant; on every task the tuned threshold rule, a uniform random policy and the
 receding-horizon planner that sees the simulator (``agents.oracle``).  Baselines are tuned
@@ -53,11 +54,13 @@ from .media import (
     TRAIN_OFFSET,
     ClairvoyantController,
     ConstantTable,
+    IdentifyController,
     K_grid,
     ProbeController,
     WorkspaceController,
     action_for_K,
     constant_table,
+    fit_identifier,
     media_grid,
     tune_probe,
 )
@@ -72,6 +75,9 @@ SUMMARY_METRICS = ("returns", "relative_advance", "medium_advance", "work_per_di
 EVAL_MEDIA = 16
 #: The constant table's media and K grid (training seeds): media, K values per decade.
 TABLE_MEDIA, TABLE_PER_DECADE = 7, 8
+#: Training resets (seeds ``TRAIN_SEED + i``, media from the prior) behind the identify-once rule's posterior:
+#: a reset is 16 decisions at the start ``K``, a fraction of a second for all of them.
+IDENTIFIER_RESETS = 512
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -138,10 +144,11 @@ def tune_baselines(env_kwargs: dict[str, Any], *, tune_episodes: int, verbose: b
     K_best, best_return = table.best_single()
     train_media = [media[i % len(media)] for i in range(max(len(media), tune_episodes * len(media)))]
     probe = tune_probe(table, env_kwargs, media=train_media, seed=TRAIN_SEED)
+    identifier = fit_identifier(env_kwargs, n_resets=IDENTIFIER_RESETS, seed=TRAIN_SEED)
     return {"constant": {"action": [action_for_K(env_kwargs, K_best)], "K": K_best, "return": best_return},
             "rule": tune_threshold_rule(n_episodes=tune_episodes * len(media), seed=TRAIN_SEED, verbose=verbose,
                                         **env_kwargs),
-            "table": table.to_dict(), "probe": probe}
+            "table": table.to_dict(), "probe": probe, "identifier": identifier}
 
 
 def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str, Any] | None = None,
@@ -174,6 +181,8 @@ def evaluate(*, model_dir: str | Path | None, control: str, env_kwargs: dict[str
         probe = baselines.get("probe", {})
         controllers["probe-then-commit rule"] = ProbeController(table, kwargs, n_probe=probe.get("n_probe", 5),
                                                                 threshold=probe.get("threshold", 0.53))
+        if "identifier" in baselines:
+            controllers["identify-once rule"] = IdentifyController(table, kwargs, baselines["identifier"])
     controllers["threshold rule"] = controller_from_dict(baselines["rule"])
     controllers["random"] = RandomController(config.action_dim)
     if oracle is not None:
@@ -231,7 +240,7 @@ def shares(results: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {"bound": bound}
     if bound is None:
         return out
-    for name in ("PPO", "probe-then-commit rule", "threshold rule", "oracle", "workspace pull"):
+    for name in ("PPO", "identify-once rule", "probe-then-commit rule", "threshold rule", "oracle", "workspace pull"):
         if name not in c or name == bound:
             continue
         n = len(c[name]["returns"]["values"])

@@ -14,7 +14,8 @@ import numpy as np
 
 #: One colour and marker per controller, the same in every figure.
 STYLE = {"PPO": ("tab:blue", "o"), "probe-then-commit rule": ("tab:green", "s"),
-         "clairvoyant constant": ("black", "x"), "best constant": ("tab:gray", "_"),
+         "identify-once rule": ("tab:olive", "D"), "clairvoyant constant": ("black", "x"),
+         "best constant": ("tab:gray", "_"),
          "threshold rule": ("tab:orange", "^"), "oracle": ("tab:purple", "v"), "random": ("tab:red", ".")}
 
 

@@ -77,7 +77,7 @@ def verdict(results: dict) -> list[str]:
         lines.append(f"Knowing the medium is worth {gap:.1f} points ({100 * gap / abs(b['mean']):.1f}% of the best "
                      f"constant's return): the clairvoyant constant's return, {a['mean']:.1f}, is {_compare(a, b)} "
                      f"the best single constant's, {b['mean']:.1f} ({_intervals(a, b)}).")
-    learners = [n for n in ("PPO", "probe-then-commit rule", "oracle") if n in c]
+    learners = [n for n in ("PPO", "identify-once rule", "probe-then-commit rule", "oracle") if n in c]
     for learner in learners:
         for name in ("best constant", "threshold rule"):
             ra, rb = c[learner]["returns"], c[name]["returns"]

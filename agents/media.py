@@ -8,6 +8,12 @@ and the controllers built on it.
   ``log k_t`` between the grid's media.
 * ``ClairvoyantController`` is told the medium (it reads the env, privileged) and holds ``K*(k_t)``:
   the bound of a constant holder.
+* ``IdentifyController`` reads the medium from the reset observation alone and holds one ``K`` all
+  episode (zero probes): a soft holder still feels the grains at order ``K/k_t``, since the force rises
+  by ``K*v*T*k_t/(k_t + K)`` per decision, so the rise of the 16 history decisions at the start ``K``
+  against ``K*v*T`` tells ``k_t`` (``reset_features``).  It takes the ``neighbours`` training resets
+  closest in those features as the posterior of ``k_t`` and holds the ``K`` of highest expected
+  constant-table return under it (``fit_identifier`` collects the training resets).
 * ``ProbeController`` reads the medium from the force.  A holder feels the grains only when it is
   about as stiff as they are: below ``K ~ 0.35 k_t`` the drag is a sawtooth of system-spanning
   avalanches whose decision-mean normalised force stays near 0.42-0.46, above ``K ~ 0.6 k_t`` no
@@ -31,6 +37,7 @@ import numpy as np
 
 import jam_env
 from jam_env.engine.observation import feature_slices, latest_index
+from jam_env.task.config import start_controls
 
 from .baselines import Controller, run_episodes
 from .cli import tool_main
@@ -251,6 +258,89 @@ class ProbeController(Controller):
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "n_probe": self.n_probe, "threshold": self.threshold, "x_c": self.x_c}
+
+
+def reset_features(obs: np.ndarray, env_kwargs: dict[str, Any]) -> np.ndarray:
+    """``log(1 - r)`` for three estimates of the start holder's loading ratio ``r = k_t/(k_t + K)``, one row per
+    observation: the rise of the force between decisions that did not drop, against ``K*v*T`` (its median and
+    mean), and twice the end-minus-mean reading of decisions within a rise (its median).  Decisions whose rise
+    falls outside half to one and a half of ``K*v*T`` held an avalanche and are left out; ``r`` is clipped below 1."""
+    config = task_config(env_kwargs)
+    K, v = start_controls(config)
+    unit = K * v * config.decision_time / config.force_unit  # the rise of a decision against a rigid medium
+    slices = feature_slices(config.history_length)
+    end = np.asarray(obs, dtype=np.float64)[:, slices["force"]]
+    twice = 2.0 * (end - np.asarray(obs, dtype=np.float64)[:, slices["mean_force"]])
+    rises = np.diff(end, axis=1)
+    out = np.zeros((end.shape[0], 3))
+    for i in range(end.shape[0]):
+        up = rises[i][(rises[i] > 0.5 * unit) & (rises[i] < 1.5 * unit)]
+        within = twice[i][(twice[i] > 0.5 * unit) & (twice[i] < 1.5 * unit)]
+        ratios = [np.median(up) if up.size else unit, np.mean(up) if up.size else unit,
+                  np.median(within) if within.size else unit]
+        out[i] = np.log(np.maximum(1.0 - np.asarray(ratios) / unit, 1e-3))
+    return out
+
+
+def fit_identifier(env_kwargs: dict[str, Any], *, n_resets: int, seed: int, num_envs: int = 64) -> dict[str, Any]:
+    """``n_resets`` training resets (seeds ``seed + i``, media drawn from the prior): their ``reset_features``
+    and ``log k_t`` (the posterior's samples), with the features' mean and spread for the distance."""
+    features, log_k_t = [], []
+    for start in range(0, n_resets, num_envs):
+        n = min(num_envs, n_resets - start)
+        env = jam_env.JamDragVectorEnv(n, **env_kwargs)
+        obs, info = env.reset(seed=seed + start)
+        env.close()
+        features.append(reset_features(obs, env_kwargs))
+        log_k_t.append(np.log(info["medium_k_t"]))
+    x = np.concatenate(features)
+    return {"features": x.tolist(), "log_k_t": np.concatenate(log_k_t).tolist(), "mean": x.mean(axis=0).tolist(),
+            "scale": (x.std(axis=0) + 1e-9).tolist(), "seed": seed}
+
+
+@dataclass
+class IdentifyController(Controller):
+    """Zero probes: the ``K`` of highest expected table return under the posterior of ``k_t`` that the reset
+    observation gives (its ``neighbours`` nearest training resets in ``reset_features``), held all episode."""
+
+    table: ConstantTable
+    env_kwargs: dict[str, Any]
+    identifier: dict[str, Any]
+    neighbours: int = 25
+    name: str = "identify-once rule"
+    _action: np.ndarray = field(default=None, repr=False)
+
+    def posterior(self, obs: np.ndarray) -> np.ndarray:
+        """``log k_t`` of the ``neighbours`` training resets nearest to each observation's features."""
+        fit = self.identifier
+        scale = np.asarray(fit["scale"])
+        train = (np.asarray(fit["features"]) - fit["mean"]) / scale
+        here = (reset_features(obs, self.env_kwargs) - fit["mean"]) / scale
+        distance = ((here[:, None, :] - train[None, :, :]) ** 2).sum(axis=2)
+        k = min(self.neighbours, train.shape[0])
+        nearest = np.argsort(distance, axis=1, kind="stable")[:, :k]
+        return np.asarray(fit["log_k_t"])[nearest]
+
+    def choose_K(self, obs: np.ndarray) -> np.ndarray:
+        """Each observation's ``K``: the table's mean return per ``K``, interpolated in ``log k_t`` at the
+        posterior's samples and averaged over them, at its largest."""
+        samples = self.posterior(obs)
+        grid = np.log(self.table.k_t)
+        mean = self.table.mean()  # (media, K)
+        expected = np.stack([np.interp(samples, grid, mean[:, k]).mean(axis=1) for k in range(mean.shape[1])],
+                            axis=1)
+        return np.asarray(self.table.K)[np.argmax(expected, axis=1)]
+
+    def start_batch(self, env: Any) -> None:
+        self._action = None
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self._action is None:  # the first decision sees the reset observation
+            self._action = action_for_K(self.env_kwargs, self.choose_K(obs))[:, None]
+        return self._action
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "neighbours": self.neighbours, "training_resets": len(self.identifier["log_k_t"])}
 
 
 def tune_probe(table: ConstantTable, env_kwargs: dict[str, Any], *, media: Sequence[float], seed: int,

@@ -239,8 +239,8 @@ def plot_study(report: dict[str, Any], out: Path) -> None:
 
     for control, r in report["controls"].items():
         ctrl = r["reference"]["controllers"]
-        names = [n for n in ("best constant", "threshold rule", "probe-then-commit rule", "clairvoyant constant",
-                             "oracle", "workspace pull") if n in ctrl]
+        names = [n for n in ("best constant", "threshold rule", "identify-once rule", "probe-then-commit rule",
+                             "clairvoyant constant", "oracle", "workspace pull") if n in ctrl]
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
         for ax, metric, label, spec in ((axes[0], "returns", "held-out episode return (higher is better)", ".1f"),
                                         (axes[1], "work_per_distance",
