@@ -22,6 +22,9 @@ constant table is a table of ``K``).  Each control's results are written as it f
     python -m agents.main --out runs/main
     python -m agents.main --smoke          # every part of the job on a budget of seconds (CI)
     python -m agents.main --smoke --control stiffness velocity both
+
+An ``--out`` that already holds a job's results is refused unless ``--overwrite`` (replace them) or
+``--resume`` (continue its interrupted trainings).
 """
 
 from __future__ import annotations
@@ -32,13 +35,16 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 import jam_env
 
-from .aggregate import stratified_mean_ci
+from .aggregate import ci_text, interval_kind, stratified_mean_ci
 from .cli import check_out_dir, check_positive, task_env_kwargs, tool_main, write_json_atomic, write_text_atomic
 from .evaluate import EVAL_SEED, evaluate, has_prior, markdown_table, oracle_settings, plot_traces, tune_baselines
 from .figures import plot_constant_returns, plot_first_decisions, plot_settled_K
 from .media import ConstantTable
+from .published import compare, main_job_values
 from .train_ppo import train
 from .zoo import Recipe
 
@@ -50,8 +56,21 @@ from .zoo import Recipe
 BUDGETS = {"timesteps": (None, 4096), "episodes": (32, 2), "tune_episodes": (4, 1), "oracle_horizon": (None, 1)}
 
 
+def _no_interval(low: float | None, high: float | None) -> str | None:
+    """Why a verdict cannot rest on the interval ``[low, high]`` (missing, or of zero width), None if it can."""
+    if low is None or high is None or not (np.isfinite(low) and np.isfinite(high)):
+        return "no 95% interval on so few episodes"
+    if low == high:
+        return "a 95% interval of zero width: every resample gave the mean"
+    return None
+
+
+def _has_interval(m: dict) -> bool:
+    return _no_interval(*m["ci95"]) is None
+
+
 def _compare(a: dict, b: dict) -> str:
-    """How two means compare, judged by their 95% intervals."""
+    """How two means compare, judged by their 95% intervals (both must have one)."""
     if a["ci95"][0] > b["ci95"][1]:
         return "higher than"
     if a["ci95"][1] < b["ci95"][0]:
@@ -64,14 +83,59 @@ def _intervals(a: dict, b: dict) -> str:
     return "the 95% intervals do not overlap" if separate else "the 95% intervals overlap"
 
 
+def _judged(subject: str, a: dict, name: str, b: dict, spec: str = ".1f") -> str:
+    """``subject``'s mean against ``name``'s, judged by the 95% intervals; no verdict where one has none."""
+    reason = _no_interval(*a["ci95"]) or _no_interval(*b["ci95"])
+    if reason is not None:
+        return f"{subject}, {a['mean']:{spec}}, against the {name}'s, {b['mean']:{spec}}: no verdict ({reason})"
+    return (f"{subject}, {a['mean']:{spec}}, is {_compare(a, b)} the {name}'s, {b['mean']:{spec}} "
+            f"({_intervals(a, b)})")
+
+
+def _paired(subject: str, ra: dict, name: str, rb: dict, strata: list) -> str:
+    """``subject``'s return against ``name``'s on the same (first ``n``) episodes, judged by the 95% interval
+    of the paired difference (a bootstrap within media, or across them with one episode per medium: the
+    media are the same for both, so their spread is no part of the difference)."""
+    n = len(ra["values"])
+    same = np.asarray(rb["values"][:n], dtype=float)
+    diff = np.asarray(ra["values"], dtype=float) - same
+    m, lo, hi = stratified_mean_ci(diff, strata[:n])
+    theirs = (f"the {name}'s, {rb['mean']:.1f}" if n == len(rb["values"]) else
+              f"the {name}'s on the same {n} episodes, {np.nanmean(same):.1f} ({rb['mean']:.1f} on all "
+              f"{len(rb['values'])})")
+    reason = _no_interval(lo, hi)
+    if reason is not None:
+        return f"{subject} return, {ra['mean']:.1f}, against {theirs}: no verdict ({reason})"
+    judged = "higher than" if lo > 0 else "lower than" if hi < 0 else "not distinguishable from"
+    return (f"{subject} return, {ra['mean']:.1f}, is {judged} {theirs}: the paired difference is "
+            f"{ci_text(m, lo, hi)} (95% interval, a bootstrap {interval_kind(strata[:n])})")
+
+
 def verdict(results: dict) -> list[str]:
-    """Whole sentences on the learners against the baselines, judged by the 95% intervals.
+    """Whole sentences on the learners against the baselines, judged by the 95% intervals; no verdict on a
+    missing interval or one of zero width.  A controller that played fewer episodes (the planner) is judged
+    against the others on the same episodes, by the interval of the paired difference; so is every one when
+    some medium holds a single episode (the intervals are then across media, and the media are shared).
 
     The shares of the bound's gain are stated under the table (``markdown_table``), not repeated here.
     """
     c = results["controllers"]
     lines = []
-    if "clairvoyant constant" in c:
+    # Without two episodes in every medium the intervals are across the media, whose spread every controller
+    # shares: the controllers are then compared by their paired differences.
+    paired = interval_kind(results["strata"]) == "across media"
+    if "clairvoyant constant" in c and paired:
+        a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
+        gap = a["mean"] - b["mean"]
+        lines.append(f"Knowing the medium is worth {gap:.1f} points ({100 * gap / abs(b['mean']):.1f}% of the best "
+                     f"constant's return): "
+                     + _paired("the clairvoyant constant's", a, "best single constant", b, results["strata"]) + ".")
+    elif "clairvoyant constant" in c and not (_has_interval(c["clairvoyant constant"]["returns"])
+                                            and _has_interval(c["best constant"]["returns"])):
+        a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
+        lines.append(f"The clairvoyant constant's return, {a['mean']:.1f}, against the best single constant's, "
+                     f"{b['mean']:.1f}: no verdict ({_no_interval(*a['ci95']) or _no_interval(*b['ci95'])}).")
+    elif "clairvoyant constant" in c:
         a, b = c["clairvoyant constant"]["returns"], c["best constant"]["returns"]
         gap = a["mean"] - b["mean"]
         lines.append(f"Knowing the medium is worth {gap:.1f} points ({100 * gap / abs(b['mean']):.1f}% of the best "
@@ -82,19 +146,48 @@ def verdict(results: dict) -> list[str]:
         for name in ("best constant", "threshold rule"):
             ra, rb = c[learner]["returns"], c[name]["returns"]
             subject = "PPO's" if learner == "PPO" else f"The {learner}'s"
-            n = len(ra["values"])
-            if n != len(rb["values"]):  # the planner plays fewer episodes: compare on the same ones
-                subject += f" (on its {n} episodes)"
-                m, lo, hi = stratified_mean_ci(rb["values"][:n], results["strata"][:n])
-                rb = {"mean": m, "ci95": [lo, hi]}
-            line = f"{subject} return, {ra['mean']:.1f}, is {_compare(ra, rb)} the {name}'s, {rb['mean']:.1f} " \
-                   f"({_intervals(ra, rb)})"
+            if paired or len(ra["values"]) != len(rb["values"]):  # the planner plays fewer: on the same ones
+                lines.append(_paired(subject, ra, name, rb, results["strata"]) + ".")
+                continue
+            line = _judged(f"{subject} return", ra, name, rb)
             if "clairvoyant constant" not in c:
                 wa, wb = c[learner]["work_per_distance"], c[name]["work_per_distance"]
-                line += (f"; its drag work per distance, {wa['mean']:.4f}, is {_compare(wa, wb)} the {name}'s, "
-                         f"{wb['mean']:.4f} ({_intervals(wa, wb)})")
+                if wa["mean"] is not None and wb["mean"] is not None:
+                    line += "; " + _judged("its drag work per distance", wa, name, wb, ".4f")
             lines.append(line + ".")
     return lines
+
+
+#: What a job leaves in ``--out`` (``ppo_<control>/`` holds the model and its checkpoint).
+RESULT_FILES = ("results.json", "results.md")
+PPO_FILES = ("model.zip", "checkpoint")
+
+
+def existing_results(out: Path) -> list[str]:
+    """The results of an earlier job in ``out`` (paths relative to it, sorted); empty for a new directory."""
+    if not out.is_dir():
+        return []
+    found = [name for name in RESULT_FILES if (out / name).exists()]
+    found += [f"{d.name}/{name}" for d in sorted(out.glob("ppo_*")) for name in PPO_FILES if (d / name).exists()]
+    return found
+
+
+def readme_caveat(args: argparse.Namespace) -> str:
+    """Why this run's figures need not be the README's (which quotes ``make run``: the defaults), or ""."""
+    full = {name: full for name, (full, _) in BUDGETS.items()}
+    changed = [f"--{name.replace('_', '-')}" for name in BUDGETS if getattr(args, name) != full[name]]
+    changed += ["--env-kwarg"] * bool(args.env_kwarg) + ["--seed"] * (args.seed != 0)
+    if args.smoke:
+        return "a smoke run, whose numbers mean nothing: differences expected"
+    return f"not the README's run ({', '.join(changed)}): differences expected" if changed else ""
+
+
+def trained_steps(report: dict) -> str:
+    """The steps PPO trained (a whole number of rollouts: at least the budget), per control if they differ."""
+    steps = {control: r["training"]["num_timesteps"] for control, r in report["modes"].items()}
+    if len(set(steps.values())) == 1:
+        return f"{next(iter(steps.values())):,} steps"
+    return ", ".join(f"{control}: {n:,} steps" for control, n in steps.items())
 
 
 def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict:
@@ -106,7 +199,19 @@ def check_main_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -
     if args.oracle_horizon is not None and args.oracle_horizon < 0:
         parser.error(f"--oracle-horizon must be >= 0; got {args.oracle_horizon}")
     check_out_dir(parser, args.out)
+    found = existing_results(Path(args.out))
+    if found and not (args.overwrite or args.resume):
+        parser.error(f"--out {args.out} already holds a job's results ({', '.join(found)}); pass --overwrite to "
+                     f"replace them, --resume to continue its interrupted trainings, or choose another --out")
     return task_env_kwargs(parser, args.task, args.env_kwarg, args.control)
+
+
+def title(args: argparse.Namespace, report: dict) -> str:
+    """``results.md``'s heading: the task and the steps PPO trained (``trained_steps``), and a smoke run said so."""
+    text = f"# The main job on {args.task}: PPO ({trained_steps(report)}) against the baselines\n\n"
+    if args.smoke:
+        text += "A smoke run (`--smoke`): every part of the job on a budget of seconds. Its numbers mean nothing.\n\n"
+    return text
 
 
 def write_results(out: Path, report: dict, tables: list[str], title: str, controls: Sequence[str]) -> None:
@@ -125,12 +230,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.main", description=__doc__.split("\n\n")[0])
     budget = {name: f"default {'the task' + chr(39) + 's' if full is None else full}, with --smoke {smoke}"
               for name, (full, smoke) in BUDGETS.items()}
-    parser.add_argument("--out", default="runs/main", help="output directory, created with its parents if missing")
+    parser.add_argument("--out", default="runs/main",
+                        help="output directory, created with its parents if missing (default %(default)s)")
     parser.add_argument("--smoke", action="store_true",
                         help="a budget of seconds for every part of the job (CI); the numbers mean nothing")
     parser.add_argument("--timesteps", type=int, help=f"PPO steps per control mode ({budget['timesteps']})")
-    parser.add_argument("--control", nargs="+", default=["stiffness"], choices=jam_env.CONTROLS)
-    parser.add_argument("--seed", type=int, default=0, help="PPO training seed")
+    parser.add_argument("--control", nargs="+", default=["stiffness"], choices=jam_env.CONTROLS,
+                        help="what the agent sets, one job per mode in turn (default stiffness)")
+    parser.add_argument("--seed", type=int, default=0, help="PPO training seed (default %(default)s)")
     parser.add_argument("--episodes", type=int,
                         help=f"held-out evaluation episodes per controller ({budget['episodes']})")
     parser.add_argument("--tune-episodes", type=int,
@@ -138,9 +245,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--oracle-horizon", type=int,
                         help=f"planner horizon in decisions, 0: no oracle ({budget['oracle_horizon']})")
     parser.add_argument("--task", default="JamDrag-v0", help=f"registered task id, one of {sorted(jam_env.TASK_IDS)}")
-    parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                        help="an env keyword on top of the task's, a JSON value, e.g. decision_time=5 (repeatable)")
     parser.add_argument("--resume", action="store_true", help="resume interrupted trainings from their checkpoints")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the results of an earlier job in --out (refused without it)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar or progress lines; the phases' headings and results only")
     args = parser.parse_args(argv)
     env_kwargs = check_main_args(parser, args)
     out = Path(args.out)
@@ -151,10 +262,6 @@ def main(argv: Sequence[str] | None = None) -> int:
               "task": args.task, "env_kwargs": env_kwargs, "timesteps": timesteps, "seed": args.seed,
               "eval_seed": EVAL_SEED, "smoke": args.smoke, "modes": {}}
     tables = []
-    title = f"# The main job on {args.task}: PPO ({timesteps} steps) against the baselines\n\n"
-    if args.smoke:
-        title += ("A smoke run (`--smoke`): every part of the job on a budget of seconds. Its numbers mean "
-                  "nothing.\n\n")
     for control in args.control:
         kwargs = {**env_kwargs, "control": control}
         print(f"== control={control}: tuning the baselines on training seeds", flush=True)
@@ -191,9 +298,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         tables.append(table_md)
         print(table_md, flush=True)
         report["wall_seconds"] = time.perf_counter() - t0
-        write_results(out, report, tables, title, args.control)
+        write_results(out, report, tables, title(args, report), args.control)
     if len(tables) > 1:  # each was printed as its control finished; together again for a long run
         print("\n".join(tables))
+    if args.task == "JamDrag-v0" and "stiffness" in report["modes"]:  # the run the README quotes
+        for line in compare("main", main_job_values(report["modes"]["stiffness"]), caveat=readme_caveat(args)):
+            print(line)
     figures = ("settled_K.png, first_decisions.png, constant_returns.png, "
                if has_prior(env_kwargs) and "stiffness" in args.control else "")
     print(f"total {report['wall_seconds'] / 60:.1f} min; results in {out}/results.md, results.json, {figures}"

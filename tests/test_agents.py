@@ -382,3 +382,142 @@ def test_the_evaluate_cli_plans_as_the_main_job_does(monkeypatch, capsys):
     assert seen[0][0]["horizon"] == 10 and max(seen[0][0]["levels"]) == pytest.approx(0.1)
     assert seen[0][1] == ev.EVAL_MEDIA
     assert seen[3][0]["horizon"] == 2 and seen[3][1] is None  # the fixed scene: over the action range
+
+
+def test_main_help_documents_every_option_and_its_defaults(capsys):
+    """``--control``, ``--env-kwarg`` and ``--no-progress`` had no help; ``--out``'s and ``--seed``'s defaults
+    were not shown."""
+    from agents.main import main as main_job
+
+    with pytest.raises(SystemExit) as exc:
+        main_job(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert exc.value.code == 0
+    for option in ("--control", "--env-kwarg KEY=VALUE", "--no-progress", "--overwrite", "--resume"):
+        after = text.split(f" {option} ", 1)[1]
+        assert not after.startswith("--"), f"{option} has no help"
+    assert "(default runs/main)" in text and "PPO training seed (default 0)" in text
+
+
+def test_main_refuses_an_out_dir_with_results_unless_overwrite(tmp_path, capsys, monkeypatch):
+    """Re-running the job into a directory with results replaced its model and results without a word."""
+    import agents.main as job
+
+    out = tmp_path / "main"
+    (out / "ppo_stiffness").mkdir(parents=True)
+    (out / "ppo_stiffness" / "model.zip").write_text("a 1M-step model")
+    (out / "results.md").write_text("# results")
+    with pytest.raises(SystemExit) as exc:
+        job.main(["--out", str(out), "--smoke"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and len([line for line in err.splitlines() if "error" in line]) == 1
+    assert "results.md, ppo_stiffness/model.zip" in err and "--overwrite" in err and "--resume" in err
+    assert (out / "ppo_stiffness" / "model.zip").read_text() == "a 1M-step model"
+    assert job.existing_results(tmp_path / "new") == [] and job.existing_results(tmp_path) == []
+
+    class Started(Exception):
+        pass
+
+    def started(*args, **kwargs):
+        raise Started
+
+    monkeypatch.setattr(job, "tune_baselines", started)
+    for flag in ("--overwrite", "--resume"):  # past the check: the job starts
+        with pytest.raises(Started):
+            job.main(["--out", str(out), "--smoke", flag])
+
+
+def test_results_md_labels_units_intervals_and_the_oracle_on_its_own_episodes():
+    """results.md had ``terminated`` as an unlabelled count, the best constant as ``a=[-0.375]`` only, no units
+    for the slips and the cylinder's range, the oracle's zero-width interval and a verdict on it that quoted
+    the threshold rule on the oracle's episodes without saying so."""
+    from agents.aggregate import stratified_mean_ci
+    from agents.evaluate import markdown_table
+    from agents.main import trained_steps, verdict
+
+    strata = [i % 4 for i in range(8)]
+
+    def metric(values, strata=strata):
+        m, lo, hi = stratified_mean_ci(values, strata[:len(values)])
+        return {"mean": m, "ci95": [lo, hi], "values": list(values)}
+
+    def controller(returns, terminated, setting, interval="within media"):
+        n = len(returns)
+        ones = [1.0] * n
+        return {"returns": metric(returns), "work_per_distance": metric(ones), "spanning_per_distance": metric(ones),
+                "slip_per_spanning": metric(ones), "cylinder_range": metric(ones), "terminated": metric(terminated),
+                "setting": setting, "episodes": n, "interval": interval}
+
+    rng = np.random.default_rng(0)
+    results = {"control": "stiffness", "episodes": 8, "seed": 10, "media": [0.1 * (i % 4 + 1) for i in range(8)],
+               "strata": strata, "baselines": {}, "K_range": [100.0, 1e4],
+               "controllers": {
+                   "best constant": controller(list(490 + rng.normal(0, 1, 8)), [0.0] * 8, {"action": [-0.375]}),
+                   "clairvoyant constant": controller(list(528 + rng.normal(0, 1, 8)), [0.0] * 8, {"K_star": True}),
+                   "threshold rule": controller(list(280 + rng.normal(0, 3, 8)), [0, 1] * 4,
+                                                {"threshold": 0.3, "high": [1.0], "low": [-1.0]}),
+                   "oracle": controller([530.0, 529.0, 531.0, 528.0], [0.0] * 4, {"horizon": 10, "n_candidates": 9},
+                                        interval="across media")},
+               "shares": {"bound": "clairvoyant constant"}}
+    text = markdown_table(results)
+    assert "terminated (% of episodes)" in text and "| 50% |" in text and "| 0% |" in text
+    assert "slip per spanning (cells)" in text and "cylinder range (cells)" in text
+    assert "a=[-0.375], K = 422" in text  # 100 * 100**(0.625/2)
+    assert "across the media for oracle" in text
+    oracle_row = next(line for line in text.splitlines() if line.startswith("| oracle"))
+    low, high = (float(x) for x in oracle_row.split("[")[1].split("]")[0].split(","))
+    assert low < high  # not [529.5, 529.5]
+    lines = verdict(results)
+    same = np.mean(results["controllers"]["threshold rule"]["returns"]["values"][:4])
+    full = results["controllers"]["threshold rule"]["returns"]["mean"]
+    oracle_line = next(line for line in lines if line.startswith("The oracle's") and "threshold rule" in line)
+    assert f"the threshold rule's on the same 4 episodes, {same:.1f} ({full:.1f} on all 8)" in oracle_line
+    assert "the paired difference is" in oracle_line and "across media" in oracle_line
+    # One episode each: no interval, and no verdict on it.
+    for c in results["controllers"].values():
+        c["returns"] = metric(c["returns"]["values"][:1])
+    results["controllers"]["oracle"]["returns"] = metric([530.0])
+    assert all("no verdict" in line for line in verdict(results))
+    assert "(no interval)" in markdown_table(results)
+    report = {"modes": {"stiffness": {"training": {"num_timesteps": 1_003_520}}}}
+    assert trained_steps(report) == "1,003,520 steps"
+
+
+def test_no_verdict_rests_on_a_zero_width_interval():
+    from agents.main import verdict
+
+    def controller(mean, low, high):
+        return {"returns": {"mean": mean, "ci95": [low, high], "values": [mean] * 4}, "episodes": 4}
+
+    results = {"strata": [0, 0, 1, 1], "controllers": {"PPO": controller(530.0, 530.0, 530.0),
+                                                       "best constant": controller(490.0, 489.0, 491.0),
+                                                       "clairvoyant constant": controller(528.0, 527.0, 529.0),
+                                                       "threshold rule": controller(283.0, 281.0, 285.0)}}
+    lines = verdict(results)
+    assert lines[0].startswith("Knowing the medium is worth 38.0 points")
+    assert all("no verdict (a 95% interval of zero width" in line for line in lines[1:]) and len(lines) == 3
+
+
+def test_one_episode_per_medium_is_judged_by_paired_differences():
+    """With one episode in each medium every interval is across the media, whose spread all controllers share:
+    judged by overlap, a constant 38-point gain in every medium read as "not distinguishable"."""
+    from agents.aggregate import stratified_mean_ci
+    from agents.main import verdict
+
+    strata = list(range(16))
+    media_effect = np.linspace(-150.0, 150.0, 16)  # the same in every controller's episodes
+
+    def controller(level):
+        values = list(level + media_effect + np.random.default_rng(int(level)).normal(0, 1, 16))
+        m, lo, hi = stratified_mean_ci(values, strata)
+        return {"returns": {"mean": m, "ci95": [lo, hi], "values": values}, "episodes": 16}
+
+    c = {"best constant": controller(490.0), "clairvoyant constant": controller(528.0), "PPO": controller(520.0),
+         "threshold rule": controller(519.0)}
+    assert c["best constant"]["returns"]["ci95"][1] > c["clairvoyant constant"]["returns"]["ci95"][0]  # overlap
+    lines = verdict({"strata": strata, "controllers": c})
+    assert lines[0].startswith("Knowing the medium is worth")
+    assert "is higher than the best single constant's" in lines[0]
+    assert "the paired difference is" in lines[0] and "a bootstrap across media" in lines[0]
+    assert "PPO's return" in lines[1] and "is higher than the best constant's" in lines[1]
+    assert "the threshold rule's" in lines[2] and "the paired difference is" in lines[2] and len(lines) == 3

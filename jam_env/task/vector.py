@@ -19,6 +19,7 @@ from ..errors import InvalidArgumentError
 from ..validation import check_int as _check_int
 from .common import (
     INFO_KEYS,
+    NOT_RESET,
     RESET_INFO_KEYS,
     adopt_state,
     check_action,
@@ -71,7 +72,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
     ``make_vec(num_envs=1)`` and ``make`` give identical trajectories.  With a
     ``medium_prior`` each sub-environment draws its own medium at each of its resets;
     ``reset(options={"medium": {"k0": x}})`` fixes it for every sub-environment, and
-    ``{"k0": array}`` (one value per sub-environment) for each, within the prior.
+    ``{"k0": array}`` (one value per sub-environment) for each, within the prior (``{}`` fixes nothing).
     ``reset(options={"reset_mask": mask})`` resets only the masked sub-environments.
 
     Args:
@@ -90,7 +91,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         info_keys: the info keys to report (``None``, the default: all of ``INFO_KEYS``; ``[]``:
             none), as ``JamDragEnv(info_keys=...)`` does.  A loop that reads no info (RLlib's PPO,
             for one) saves the per-env copies that RLlib and TorchRL make of every key.
-        **kwargs: task arguments of ``JamDragEnv``.
+        **kwargs: task arguments of ``JamDragEnv``; its defaults, and so ``JamDragVectorEnv(n)``'s,
+            build ``JamDragStroke-v0``'s task (the fixed scene): build the default task with
+            ``gym.make_vec("JamDrag-v0", num_envs=n)`` (or ``**jam_env.TASK_IDS["JamDrag-v0"]``).
 
     ``infos`` holds per-env arrays of the keys ``JamDragEnv`` reports (``force``,
     ``mean_force``, ``K``, ``v``, ``substeps``, ``reward_<term>``, ``avalanche_<stat>``,
@@ -181,7 +184,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        """Reset all sub-environments, or those in ``options["reset_mask"]`` (a bool array).
+        """Reset all sub-environments, or those in ``options["reset_mask"]`` (a bool array; all of them
+        before the first reset and after an interrupted step or reset, when no sub-environment has an episode
+        to go on with).
 
         Every argument is checked before anything changes (``ValueError`` naming it).
         """
@@ -196,25 +201,29 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             if mask.shape != (self.num_envs,):
                 raise InvalidArgumentError(f"options['reset_mask'] must have shape ({self.num_envs},); got "
                                            f"{mask.shape}")
+            if not self._has_reset and not mask.all():  # the others have no episode to go on with
+                raise InvalidArgumentError(f"options['reset_mask'] must select every sub-environment before the "
+                                           f"first reset and after an interrupted step or reset; got "
+                                           f"{mask.tolist()}")
         seeds = self._check_seeds(seed)
         for i, s in enumerate(seeds):
             if mask[i] and s is not None:
                 self._rngs[i] = seeding.np_random(s)[0]
-        try:
-            self._run(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
-        except BaseException:  # Ctrl-C part-way: some sub-environments are half reset; all must be reset again
-            self._has_reset = False
-            self._elapsed[:] = 0
-            self._autoreset[:] = False
-            raise
+        self._run_or_unset(self._zero_actions, modes(mask, MODE_RESET, MODE_SKIP), fixed_medium=fixed)
         self._elapsed[mask] = 0
         self._autoreset = self._autoreset & ~mask
         self._has_reset = True
         return self._batch.obs.copy(), self._report(np.zeros(self.num_envs, dtype=np.bool_), mask)
 
     def step(self, actions):
+        """One decision of every sub-environment (or its autoreset).
+
+        A step cut short inside the compiled step loop (Ctrl-C between the calls of a split step, or any
+        error there) leaves some decisions half run and others not taken: every sub-environment must then
+        be reset, and ``step`` refuses with ``RuntimeError`` until ``reset()`` (as after an interrupted reset).
+        """
         if not self._has_reset:
-            raise RuntimeError("JamDragVectorEnv.step() called before reset(); call reset() first")
+            raise RuntimeError(NOT_RESET.format(name="JamDragVectorEnv"))
         a = check_action(actions, self._action_shape, name="actions")
         mode = self.autoreset_mode
         if mode == AutoresetMode.NEXT_STEP:
@@ -229,10 +238,10 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
         any_reset = bool(resetting.any())
         if any_reset:
             stepped = ~resetting
-            self._run(a, modes(resetting, MODE_RESET, MODE_STEP))
+            self._run_or_unset(a, modes(resetting, MODE_RESET, MODE_STEP))
         else:
             stepped = self._all_envs
-            self._run(a, self._step_modes)
+            self._run_or_unset(a, self._step_modes)
         b = self._batch
         self._elapsed += 1
         if any_reset:
@@ -256,7 +265,7 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
                 if not key.startswith("_"):
                     final_info[key] = np.where(done, value, np.zeros_like(value))
                     final_info[f"_{key}"] = done.copy()
-            self._run(self._zero_actions, modes(done, MODE_RESET, MODE_SKIP))
+            self._run_or_unset(self._zero_actions, modes(done, MODE_RESET, MODE_SKIP))
             self._elapsed[done] = 0
             infos = self._report(~done, done)
             infos.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info,
@@ -314,9 +323,9 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             if not isinstance(value, np.ndarray) or value.shape != (n,) or value.dtype != dtype:
                 raise ValueError(f"state[{name!r}] must be a {np.dtype(dtype)} array of shape ({n},)")
             flags[name] = value.copy()
-        limit = MAX_COUNTER if settings["max_episode_steps"] is None else settings["max_episode_steps"]
-        if np.any(flags["elapsed"] < 0) or np.any(flags["elapsed"] > limit):
-            raise ValueError(f"state['elapsed'] must lie in [0, {limit}] (max_episode_steps)")
+        # Not bounded by max_episode_steps: a limit lowered mid-episode leaves longer episodes, which truncate
+        if np.any(flags["elapsed"] < 0) or np.any(flags["elapsed"] > MAX_COUNTER):
+            raise ValueError(f"state['elapsed'] must lie in [0, {MAX_COUNTER}]")
         if not has_reset and (flags["elapsed"].any() or flags["autoreset"].any()):
             raise ValueError("state['elapsed'] and state['autoreset'] must be 0 and False before the first reset")
         if settings["autoreset_mode"] == AutoresetMode.SAME_STEP and flags["autoreset"].any():
@@ -382,6 +391,18 @@ class JamDragVectorEnv(gym.vector.VectorEnv):
             infos[f"_{key}"] = mask.copy()
             infos[key][~mask] = 0
         return infos
+
+    def _run_or_unset(self, actions: np.ndarray, mode: np.ndarray,
+                      fixed_medium: list[tuple[float, ...]] | None = None) -> None:
+        """``_run``; if it is cut short (Ctrl-C part-way, or an error), some sub-environments are half stepped
+        or half reset and the others not: the env must be reset again (``step`` refuses until then)."""
+        try:
+            self._run(actions, mode, fixed_medium)
+        except BaseException:
+            self._has_reset = False
+            self._elapsed[:] = 0
+            self._autoreset[:] = False
+            raise
 
     def _run(self, actions: np.ndarray, mode: np.ndarray, fixed_medium: list[tuple[float, ...]] | None = None) -> None:
         """Run the batch kernel; ``mode[e]`` is ``MODE_SKIP``, ``MODE_STEP`` or ``MODE_RESET``.
