@@ -83,9 +83,10 @@ class JamDragEnv(gym.Env):
       (the episode terminates otherwise, as CartPole's cart at its track's end).
       Every episode draws the grains' stiffness ``k0`` log-uniformly from
       ``medium_prior={"k0": (0.1, 10)}``, hidden from the agent: the best constant ``K``
-      differs by more than 10x across it, and a soft holder hardly feels the medium
-      (the force rises at about ``K*v`` for ``K << k_t``), so the agent must probe
-      with a stiff one and read the force (docs/agents.md).
+      differs by more than 10x across it, and a soft holder feels the medium only at
+      order ``K/k_t`` (the force rises at ``K*v*k_t/(k_t + K)``); the 16 decisions of the
+      first observation are enough for a rule that reads ``k_t`` from them and holds one
+      ``K`` to close most of the gap a constant leaves (docs/agents.md, the identify-once rule).
     * ``JamDragStroke-v0`` (and ``JamDragEnv``'s own defaults): the paper's medium; the
       stop may move at most ``stop_stroke=50`` cells from home, a requested ``K`` that
       would take it further is clipped (``info["K"]`` is the one applied).
