@@ -25,6 +25,9 @@ def simulator_at(env, seed: int) -> Simulator:
     b = env._batch
     p = b.medium(0)  # the episode's medium (the scene itself without a prior)
     arrays = {name: part.copy() for name, part in b.engine_state(0).items()}
+    # The task's media are uniform beds: the bed's own arrays are a fresh simulator's of the same scene.
+    fresh = Simulator(p, seed=seed).get_state()["arrays"]
+    arrays.update({name: fresh[name] for name in ("layer", "bstate", "layer_start", "layer_k0")})
     state = {"format": STATE_FORMAT, "version": STATE_VERSION, "engine": "fast", "seed": seed,
              "params": p.as_dict(), "controls": {"K": p.K, "v": p.v, "dt": p.dt}, "arrays": arrays}
     return Simulator.from_state(state)

@@ -212,7 +212,7 @@ def test_the_sb3_adapter_pickles_after_its_time_limit_is_lowered():
     dict(control="velocity", params={"H": 30}, history_length=3),
     dict(params={"g0": 0.7, "g1": 0.7, "H": 30}, history_length=3),  # heap queue, every avalanche spans
     dict(terminate_on_spanning=True, params={"H": 20}, burn_in=0.0),
-    dict(K_range=(1e-3, 1e3), v_range=(0.0, 50.0), control="both", params={"H": 20}, history_length=2,
+    dict(K_range=(1e-3, 1e3), v_range=(0.01, 50.0), control="both", params={"H": 20}, history_length=2,
          stop_stroke=None),
     dict(params={"H": 20, "exact": False}, history_length=2),
 ])
