@@ -155,6 +155,11 @@ def verdict(results: dict) -> list[str]:
                 if wa["mean"] is not None and wb["mean"] is not None:
                     line += "; " + _judged("its drag work per distance", wa, name, wb, ".4f")
             lines.append(line + ".")
+    rules = [n for n in ("identify-once rule", "probe-then-commit rule") if n in c]
+    if "PPO" in c and rules:  # a learner is worth reporting only against the strongest rule with the same information
+        best = max(rules, key=lambda n: c[n]["returns"]["mean"])
+        lines.append("Against the strongest hand rule that reads the same observation: "
+                     + _paired("PPO's", c["PPO"]["returns"], best, c[best]["returns"], results["strata"]) + ".")
     return lines
 
 

@@ -521,3 +521,27 @@ def test_one_episode_per_medium_is_judged_by_paired_differences():
     assert "the paired difference is" in lines[0] and "a bootstrap across media" in lines[0]
     assert "PPO's return" in lines[1] and "is higher than the best constant's" in lines[1]
     assert "the threshold rule's" in lines[2] and "the paired difference is" in lines[2] and len(lines) == 3
+
+
+def test_ppo_is_judged_against_the_strongest_rule_that_reads_the_same_observation():
+    """The verdict's last line: PPO against the better of the identify-once and probe-then-commit rules, by the
+    paired difference on the same episodes (here the probe rule, about 6 points above PPO in every episode)."""
+    from agents.aggregate import stratified_mean_ci
+    from agents.main import verdict
+
+    strata = [0, 0, 1, 1, 2, 2, 3, 3]
+
+    def controller(level):
+        noise = np.random.default_rng(int(level)).normal(0.0, 0.5, 8)
+        values = list(level + noise + np.array(strata, dtype=float))
+        m, lo, hi = stratified_mean_ci(values, strata)
+        return {"returns": {"mean": m, "ci95": [lo, hi], "values": values}, "episodes": 8}
+
+    c = {"PPO": controller(520.0), "best constant": controller(490.0), "clairvoyant constant": controller(528.0),
+         "identify-once rule": controller(524.0), "probe-then-commit rule": controller(526.0),
+         "threshold rule": controller(283.0)}
+    last = verdict({"strata": strata, "controllers": c})[-1]
+    assert last.startswith("Against the strongest hand rule that reads the same observation: PPO's return")
+    assert "is lower than the probe-then-commit rule's" in last and "the paired difference is -" in last
+    del c["probe-then-commit rule"], c["identify-once rule"]
+    assert not any("strongest hand rule" in line for line in verdict({"strata": strata, "controllers": c}))
