@@ -26,12 +26,15 @@ MAIN_LABELS = {
     "best constant": ("returns", "best constant"),
     "clairvoyant constant": ("returns", "clairvoyant constant"),
     "probe rule": ("returns", "probe-then-commit rule"),
+    "identify-once rule": ("returns", "identify-once rule"),
+    "identify-once rule's share of the gap": ("share", "identify-once rule"),
     "oracle": ("returns", "oracle"),
 }
 #: The study table's rows (by how the controller cell begins) and columns (by how the header cell begins).
 STUDY_ROWS = {
     "PPO": "PPO", "best single constant": "best constant", "clairvoyant constant": "clairvoyant constant",
-    "probe-then-commit rule": "probe-then-commit rule", "oracle": "oracle", "tuned threshold rule": "threshold rule",
+    "probe-then-commit rule": "probe-then-commit rule", "identify-once rule": "identify-once rule", "oracle": "oracle",
+    "tuned threshold rule": "threshold rule",
     "random": "random",
 }
 STUDY_COLUMNS = {
