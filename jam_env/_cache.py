@@ -34,9 +34,11 @@ Damage: numba writes each file to a temporary name and renames it, so a process
 killed mid-write leaves only a stray temporary file; but a truncated or
 overwritten ``.nbc``/``.nbi`` (a full disk, a crash before the data reached
 the disk, a copy gone wrong) used to raise ``UnpicklingError`` in every later
-process.  The guard installed here around numba's ``Cache.load_overload`` and
-``save_overload`` (for this package's kernels only) discards a damaged entry,
-with one warning, so the kernel is compiled and saved again; a failure to save
+process, and a data file of another kernel under this one's name was linked as
+this kernel's code.  The guard installed here around numba's ``Cache.load_overload`` and
+``save_overload`` (for this package's kernels only) discards a damaged entry
+(or one whose data file names another kernel or signature), with one warning,
+so the kernel is compiled and saved again; a failure to save
 (disk full) warns once and the process goes on with the compiled kernel.
 
 First use: the first kernel this process has to compile (a cache miss) prints
@@ -249,6 +251,40 @@ def _discard(cache, err: BaseException) -> None:
                f"the cache.")
 
 
+class ForeignEntry(Exception):
+    """A cache data file that holds another kernel's, or another signature's, compiled code."""
+
+
+def _load_checked(cache, sig, target_context):
+    """numba's ``Cache.load_overload`` with the data file checked against the kernel it is loaded for.
+
+    numba finds the data file by the index alone and links whatever it holds: a data file of another
+    kernel (two ``.nbc`` files swapped, a copy gone wrong) became that kernel's code, to fail at its
+    first call (``fast_run expected 8 arguments, got 21``) in every process.  The payload's function
+    descriptor names the kernel (module and qualified name) and its signature the argument types: a
+    payload whose names or types differ from the kernel's raises ``ForeignEntry`` before anything is
+    linked.
+    """
+    from numba.core import sigutils
+
+    target_context.refresh()
+    if not cache._enabled:
+        return None
+    key = cache._index_key(sig, target_context.codegen())
+    payload = cache._cache_file.load(key)
+    if payload is None:
+        return None
+    fndesc, signature = payload[1], payload[3]
+    func = cache._py_func
+    wanted = (func.__module__, func.__qualname__, tuple(sigutils.normalize_signature(sig)[0]))
+    found = (getattr(fndesc, "modname", None), getattr(fndesc, "qualname", None),
+             tuple(getattr(signature, "args", ())))
+    if found != wanted:
+        raise ForeignEntry(f"its data file holds {found[0]}.{found[1]}{found[2]}, not {wanted[0]}.{wanted[1]}"
+                           f"{wanted[2]}")
+    return cache._impl.rebuild(target_context, payload)
+
+
 def _notice_compile(cache) -> None:
     global _compiling_noticed
     if not _compiling_noticed:
@@ -260,8 +296,9 @@ def _guard_numba_cache() -> None:
     """Wrap numba's ``Cache.load_overload``/``save_overload`` for this package's kernels (once per process).
 
     * load: any failure to read an entry (truncated or random bytes in a ``.nbc``, a truncated or
-      missing index, a pickle of another layout) discards that entry and reports a miss, so numba
-      compiles the kernel and saves it afresh; a miss prints the first-compile notice.
+      missing index, a pickle of another layout, a data file of another kernel or signature:
+      ``_load_checked``) discards that entry and reports a miss, so numba compiles the kernel and
+      saves it afresh; a miss prints the first-compile notice.
     * save: a failure (disk full, permissions changed, the entry damaged meanwhile) warns once; the
       kernel just compiled is used all the same and the next process compiles it again.
     Other packages' cached functions are passed through untouched.
@@ -286,7 +323,7 @@ def _guard_numba_cache() -> None:
     @for_ours(load)
     def load_overload(self, sig, target_context):
         try:
-            data = load(self, sig, target_context)
+            data = _load_checked(self, sig, target_context)
         except Exception as err:  # noqa: BLE001 - whatever a damaged file makes pickle or numba raise
             _discard(self, err)
             data = None

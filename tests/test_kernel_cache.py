@@ -254,6 +254,45 @@ def test_damaged_cache_is_discarded_and_recompiled_bit_for_bit(filled, tmp_path,
     assert again["theta"] == first["theta"] and again["cache_hits"] > 0 and not again["warnings"]
 
 
+#: The probe calling a second kernel of ``fast.py`` too, so that the cache holds two kernels' data files.
+TWO_KERNELS = PROBE.replace(
+    "    fast.fast_init(springs, medium[0])\n",
+    "    fast.fast_init(springs, medium[0])\n"
+    "    exact = fast.fast_force_exact(theta, np.arange(1, n + 1), 0.75, 1.0, 0.5)\n",
+).replace('"theta": theta.tolist(),', '"theta": theta.tolist(), "exact": exact,')
+
+
+def test_a_data_file_of_another_kernel_is_discarded_and_recompiled(tmp_path):
+    """Two kernels' ``.nbc`` files swapped (each index then names the other kernel's code): numba linked
+    whatever the file held, and every later process failed at the kernel's first call.  Each entry is
+    checked against its kernel: the next process discards them with one warning and computes the right
+    bits; the process after it loads the new entries."""
+    env = {"JAM_ENV_CACHE_DIR": str(tmp_path / "cache"), "HOME": str(tmp_path)}
+    run = subprocess.run([sys.executable, "-c", TWO_KERNELS], capture_output=True, text=True, timeout=300,
+                         cwd=ROOT, env=probe_env(ROOT, env))
+    assert run.returncode == 0, run.stderr
+    first = json.loads(run.stdout.splitlines()[-1])
+    data = {name: [p for p in _cache.cache_files(tmp_path / "cache") if p.suffix == ".nbc" and f".{name}-" in p.name]
+            for name in ("fast_init", "fast_force_exact")}
+    assert all(len(files) == 1 for files in data.values()), data
+    (a,), (b,) = data.values()
+    a_bytes, b_bytes = a.read_bytes(), b.read_bytes()
+    a.write_bytes(b_bytes)
+    b.write_bytes(a_bytes)
+    run = subprocess.run([sys.executable, "-c", TWO_KERNELS], capture_output=True, text=True, timeout=300,
+                         cwd=ROOT, env=probe_env(ROOT, env))
+    assert run.returncode == 0 and "Traceback" not in run.stderr, run.stderr
+    out = json.loads(run.stdout.splitlines()[-1])
+    assert (out["theta"], out["exact"]) == (first["theta"], first["exact"]) and out["cache_hits"] == 0
+    assert len(out["warnings"]) == 1 and "discarded a damaged" in out["warnings"][0], out["warnings"]
+    assert "ForeignEntry" in out["warnings"][0] and "not jam_env.engine.fast." in out["warnings"][0]
+    run = subprocess.run([sys.executable, "-c", TWO_KERNELS], capture_output=True, text=True, timeout=300,
+                         cwd=ROOT, env=probe_env(ROOT, env))
+    again = json.loads(run.stdout.splitlines()[-1])
+    assert (again["theta"], again["exact"]) == (first["theta"], first["exact"])
+    assert again["cache_hits"] > 0 and not again["warnings"]
+
+
 #: Put before the probe: the process ends (``os._exit``, as if killed) when numba is about to move its first
 #: data file into place, after it wrote the entry's index.
 KILLED_BEFORE_DATA = """
