@@ -18,47 +18,50 @@ from scenes import SHORT
 import jam_env
 from jam_env import DragParams, InvalidArgumentError, JamDragEnv, JamDragVectorEnv, Simulator, TaskConfig
 
+#: A Python integer too large for a float (``float(BIG)`` raises ``OverflowError``): out of every range.
+BIG = 10**400
+
 #: Wrong types and out-of-range values of every task keyword, each invalid under every registered id
 #: (it replaces the id's own value).  The error must name the keyword.
 TASK_BAD: dict[str, list] = {
     "control": [3, None, "stiff", ["stiffness"]],
     "scene": [1, None, "paper", ("default",)],
     "params": ["H=5", 3, [("H", 5)]],
-    "decision_time": [None, "2", True, 0.0, -1.0, math.nan, math.inf, 1e13, 5e-324],
-    "history_length": [None, 2.0, True, "16", 0, -3, 4097],
+    "decision_time": [None, "2", True, 0.0, -1.0, math.nan, math.inf, 1e13, 5e-324, BIG],
+    "history_length": [None, 2.0, True, "16", 0, -3, 4097, BIG],
     "K_range": [None, 5.0, (1.0,), (1.0, 2.0, 3.0), ("1", 2.0), (True, 2.0), (0.0, 1.0), (5.0, 1.0),
-                (1.0, math.inf)],
-    "v_range": [None, 1.0, ("0", 1.0), (-1.0, 1.0), (2.0, 1.0), (0.0, math.nan)],
-    "max_compression_per_step": ["0.1", True, 0.0, -1.0, math.inf],
+                (1.0, math.inf), (1, BIG)],
+    "v_range": [None, 1.0, ("0", 1.0), (-1.0, 1.0), (2.0, 1.0), (0.0, math.nan), (0, BIG)],
+    "max_compression_per_step": ["0.1", True, 0.0, -1.0, math.inf, BIG],
     "reward_weights": ["work", [("work", 1.0)], {"speed": 1.0}, {"work": "1"}, {"work": math.nan},
-                       {"slip": 1e13}],
-    "burn_in": [None, "3", True, -1.0, math.inf, 2e6],
+                       {"slip": 1e13}, {"slip": BIG}, {"work": -BIG}],
+    "burn_in": [None, "3", True, -1.0, math.inf, 2e6, BIG],
     "terminate_on_spanning": [None, 1, "yes", 0.0],
-    "stop_stroke": ["50", True, -1.0, math.nan, math.inf],
+    "stop_stroke": ["50", True, -1.0, math.nan, math.inf, BIG],
     "progress": [None, 1, "time"],
-    "workspace": ["12", True, 0.0, -1.0, math.nan],
+    "workspace": ["12", True, 0.0, -1.0, math.nan, BIG],
     "medium_prior": ["k0", {}, {"K": (1.0, 2.0)}, {"k0": 1.0}, {"k0": (0.0, 1.0)}, {"k0": (2.0, 1.0)},
-                     {"k0": (1e-3, 1e4)}],
-    "sensor_noise": [None, "0.1", True, -0.1, math.inf, 1e4],
-    "start_action": [None, "0", True, 2.0, -1.5, (0.0, 0.0, 0.0), (), (math.nan,)],
+                     {"k0": (1e-3, 1e4)}, {"k0": (1, BIG)}],
+    "sensor_noise": [None, "0.1", True, -0.1, math.inf, 1e4, BIG],
+    "start_action": [None, "0", True, 2.0, -1.5, (0.0, 0.0, 0.0), (), (math.nan,), BIG, (0.0, -BIG)],
 }
 #: The same for every field of ``params`` (a dict of ``DragParams`` overrides); the error names the field.
 PARAMS_BAD: dict[str, list] = {
-    "d": [None, "1", 1.5, True, 0, -1, 10**9],
+    "d": [None, "1", 1.5, True, 0, -1, 10**9, BIG],
     "H": [None, "100", 100.0, False, 0, -5, 10**9],
-    "f0": [None, "0.5", True, -1.0, math.nan, math.inf, 1e13],
+    "f0": [None, "0.5", True, -1.0, math.nan, math.inf, 1e13, BIG],
     "g0": [None, "0.5", 0.1, math.nan],  # below f0 = 0.5
-    "g1": [None, "0.7", 0.4, 0.5, math.inf],  # below g0, or not above f0
-    "K": [None, "1", True, 0.0, -1.0, math.inf, 1e16],
-    "k0": [None, "1", False, 0.0, -1.0, math.nan, 1e16],
-    "v": [None, "1", True, -1.0, math.nan, 1e16],
-    "dt": [None, "1", True, 0.0, -1.0, math.inf],
+    "g1": [None, "0.7", 0.4, 0.5, math.inf, BIG],  # below g0, or not above f0
+    "K": [None, "1", True, 0.0, -1.0, math.inf, 1e16, BIG],
+    "k0": [None, "1", False, 0.0, -1.0, math.nan, 1e16, BIG],
+    "v": [None, "1", True, -1.0, math.nan, 1e16, BIG],
+    "dt": [None, "1", True, 0.0, -1.0, math.inf, BIG],
     "exact": [None, 1, "yes", 1.0],
 }
 #: The vector env's own keywords.
 VECTOR_BAD: dict[str, list] = {
     "num_envs": [None, "2", 2.0, True, 0, -1, 1 << 21],
-    "max_episode_steps": ["5", 5.0, True, 0, -1, 1 << 63],
+    "max_episode_steps": ["5", 5.0, True, 0, -1, 1 << 63, BIG],
     "parallel": [None, "yes", 1, "True"],
     "autoreset_mode": [None, 1, "bogus", "nextstep"],
     "render_mode": ["human", "rgb", 1],
@@ -133,6 +136,11 @@ def test_reset_and_step_arguments_are_refused_by_name():
         (lambda: venv.reset(options={"reset_mask": np.ones(2, dtype=bool)}), "reset_mask"),
         (lambda: venv.reset(options={"reset_mask": [True] * 3}), "reset_mask"),
         (lambda: venv.reset(options={"medium": "soft"}), "medium"),
+        (lambda: env.reset(options={"medium": {"k0": math.nan}}), "options['medium']['k0']"),
+        (lambda: env.reset(options={"medium": {"k0": BIG}}), "options['medium']['k0']"),
+        (lambda: venv.reset(options={"medium": {"k0": math.inf}}), "options['medium']['k0']"),
+        (lambda: venv.reset(options={"medium": {"k0": [1.0, 1.0, math.nan]}}), "sub-environment 2"),
+        (lambda: venv.reset(options={"medium": {"k0": [1.0, 2.0, 1.0]}}), "sub-environment 1"),
     ]:
         refused(build, name)
     env.reset(seed=0)
@@ -173,11 +181,17 @@ def test_the_sb3_adapter_refuses_bad_arguments_by_name():
                         (lambda: JamDragSB3VecEnv(2, seed=-1, **SHORT), "seed"),
                         (lambda: JamDragSB3VecEnv(2, seed="0", **SHORT), "seed"),
                         (lambda: JamDragSB3VecEnv(2, max_episode_steps=0, **SHORT), "max_episode_steps"),
+                        (lambda: JamDragSB3VecEnv(2, max_episode_steps=2.5, **SHORT), "max_episode_steps"),
+                        (lambda: JamDragSB3VecEnv(2, max_episode_steps=True, **SHORT), "max_episode_steps"),
+                        (lambda: JamDragSB3VecEnv(2, max_episode_steps=-1, **SHORT), "max_episode_steps"),
+                        (lambda: JamDragSB3VecEnv(2, max_episode_steps=BIG, **SHORT), "max_episode_steps"),
                         (lambda: JamDragSB3VecEnv(2, autoreset_mode="NextStep", **SHORT), "autoreset_mode"),
                         (lambda: JamDragSB3VecEnv(2, burn_in=-1.0, **SHORT), "burn_in")]:
         refused(build, name)
     adapter = JamDragSB3VecEnv(2, **SHORT)
     refused(lambda: adapter.seed(-3), "seed")
+    for value in (0, -1, 2.5, True, BIG):
+        refused(functools.partial(adapter.set_attr, "max_episode_steps", value), "max_episode_steps")
     adapter.set_options({"medium": {"k0": 1.0}})
     refused(adapter.reset, "reset options")
 

@@ -75,7 +75,10 @@ def test_the_prior_draws_one_medium_per_episode_and_sub_environment():
 @pytest.mark.parametrize("bad, message", [
     ({"medium": {"k0": 20.0}}, r"medium k0=20.0 lies outside the medium prior: \[0.1, 10\]"),
     ({"medium": {"k0": 0.0}}, r"medium k0=0.0 lies outside"),
-    ({"medium": {"k0": float("nan")}}, r"a medium is 1 finite values"),
+    ({"medium": {"k0": float("nan")}}, r"options\['medium'\]\['k0'\] must be a finite real number in the medium "
+                                       r"prior: \[0.1, 10\]; got nan"),
+    ({"medium": {"k0": 10**400}}, r"options\['medium'\]\['k0'\] must be a finite real number in the medium prior: "
+                                  r"\[0.1, 10\]; got an integer of 401 digits"),
     ({"medium": {"g1": 0.6}}, r"options\['medium'\] has unknown fields \['g1'\]"),
     ({"medium": 1.0}, r"options\['medium'\] must be a dict"),
     ({"medium": {"k0": "1"}}, r"options\['medium'\]\['k0'\] must be a real number"),

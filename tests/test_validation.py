@@ -35,3 +35,16 @@ def test_check_range():
         check_range("r", (2, 1), 0.0, 10.0, open_low=True)
     with pytest.raises(ValueError, match=r"^r\[0\] must be a finite real number in \(0, 10\]"):
         check_range("r", (0, 1), 0.0, 10.0, open_low=True)
+
+
+def test_a_number_too_large_for_a_float_is_refused_by_name_not_with_overflow_error():
+    with pytest.raises(ValueError, match=r"^x must be a finite real number in \[0, 3\]; got an integer of 401 digits$"):
+        check_real("x", 10**400, 0.0, 3.0, low_open=False)
+    with pytest.raises(ValueError, match=r"got a negative integer of 401 digits$"):
+        check_real("x", -(10**400), 0.0, 3.0, low_open=False)
+    # Past Python's limit on int -> str conversions its repr would raise ValueError itself.
+    with pytest.raises(ValueError, match=r"^n must be an integer in \[1, 4\]; got an integer of 5001 digits$"):
+        check_int("n", 10**5000, 1, 4)
+    with pytest.raises(ValueError, match=r"^r\[1\] must be a finite real number"):
+        check_range("r", (1, 10**400), 0.0, 10.0, open_low=True)
+    assert check_real("x", 10**20, 0.0, 1e21, low_open=False) == 1e20

@@ -23,6 +23,7 @@ from ..engine.kernels_common import STAT_NAMES
 from ..engine.observation import feature_bounds
 from ..engine.reward import TERM_NAMES
 from ..errors import InvalidArgumentError
+from ..validation import shown
 from .config import MEDIUM_FIELDS, TaskConfig
 
 #: The medium's info keys (``medium_<field>``, then the collective stiffness ``medium_k_t``).
@@ -172,23 +173,43 @@ def medium_option(config: TaskConfig, options: dict[str, Any], num_envs: int | N
     columns = {name: np.full(n, value) for name, value in zip(MEDIUM_FIELDS, config.medium_values(config.params))}
     per_env = False
     for name, value in medium.items():
+        label = f"options['medium'][{name!r}]"
         if num_envs is not None and isinstance(value, (np.ndarray, list, tuple)):
             array = np.asarray(value)
             if array.shape != (num_envs,) or array.dtype.kind not in "fiu":
-                raise InvalidArgumentError(f"options['medium'][{name!r}] must be a real number or {num_envs} real "
+                raise InvalidArgumentError(f"{label} must be a real number or {num_envs} real "
                                            f"numbers (one per sub-environment); got {value!r}")
             columns[name] = array.astype(np.float64)
+            for e, x in enumerate(columns[name].tolist()):
+                check_medium_value(config, name, f"{label}[{e}] (sub-environment {e})", x)
             per_env = True
         elif isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise InvalidArgumentError(f"options['medium'][{name!r}] must be a real number; got {value!r}")
+            raise InvalidArgumentError(f"{label} must be a real number; got {shown(value)}")
         else:
-            columns[name] = np.full(n, float(value))
+            columns[name] = np.full(n, check_medium_value(config, name, label, value))
     chosen = [tuple(float(columns[name][e]) for name in MEDIUM_FIELDS) for e in range(n)]
     for medium_values in chosen if per_env else chosen[:1]:
         config.medium_params(medium_values)  # inside the prior, or InvalidArgumentError naming the field
     if num_envs is None:
         return chosen[0]
     return chosen
+
+
+def check_medium_value(config: TaskConfig, name: str, label: str, value: Any) -> float:
+    """``value`` of the medium field ``name`` as a float inside the prior's bounds (the scene's value without a
+    prior); ``InvalidArgumentError`` naming ``label`` and the bounds otherwise (NaN, inf or a huge integer too)."""
+    lo, hi = config.prior_bounds()[name]
+    where = "the medium prior" if config.medium_prior is not None else "the scene (no medium_prior)"
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.nan
+    if not math.isfinite(x):
+        raise InvalidArgumentError(f"{label} must be a finite real number in {where}: [{lo:g}, {hi:g}]; "
+                                   f"got {shown(value)}")
+    if not lo <= x <= hi:
+        raise InvalidArgumentError(f"{label}: medium {name}={x!r} lies outside {where}: [{lo:g}, {hi:g}]")
+    return x
 
 
 def adopt_state(env: Any, restored: Any, fixed: tuple[str, ...]) -> None:
