@@ -174,6 +174,7 @@ class TaskConfig:
             check_derived_scales(self, params)
             check_decision_cost(self, params)
         check_workspace(self)
+        check_reward_scale(self)
 
     # ---------------------------------------------------------------- derived
     @property
@@ -382,6 +383,10 @@ NS_PER_RESET = 50.0
 RESET_OVERHEAD = 4000.0
 #: Largest number of burn-in sub-steps (the count is an int64 in the kernels).
 MAX_BURN_IN_STEPS = 2**62
+#: Largest bound of one decision's reward (``reward_bound``): a thousandth of float32's largest value
+#: (3.4e38), so that the SB3 adapter's float32 rewards, and sums of an episode of a thousand of them
+#: (``MAX_EPISODE_STEPS``), stay finite.
+MAX_REWARD = 1e35
 
 
 def control_bounds(config: TaskConfig) -> tuple[float, float, float, float]:
@@ -518,6 +523,64 @@ def check_decision_cost(config: TaskConfig, params: DragParams) -> None:
             f"reset() (burn_in={config.burn_in!r} widths, then history_length={config.history_length} "
             f"decisions at the start action) is estimated to reset {cost_text(work, p.n_springs)}, more than "
             f"{limit_text(MAX_RESETS_PER_RESET)}; lower burn_in, history_length, decision_time or d*H")
+
+
+def reward_term_bounds(config: TaskConfig) -> dict[str, float]:
+    """An upper bound of the magnitude of each reward term of one decision (``engine/reward.py``), over the
+    controls the actions reach and the corners of the medium prior.
+
+    In a decision at ``K`` the force stays in ``[F0, F0 + force_range]`` and rises by ``k_t*dU <= K*v`` per
+    unit time of loading, so the slips, each ``D = (force drop)/K``, add up to at most
+    ``S = force_range/K_min + v_max*decision_time`` cells; the loading compresses at most
+    ``U = K_max*v_max*decision_time/(k_t+K_max)`` (eq. 3: ``/k_t``).  Then ``|force| <= force_range/F_unit``,
+    ``|slip| <= (K_scene*S/F_unit)**2``, ``|progress| <= (U + S)/ell`` (``v_max/v_ref`` for
+    ``progress="medium"``) and ``|work| <= force_range*(U + S)/(F_unit*ell)``.  The ``size`` term
+    ``sum (s/N)**2`` is bounded by ``(R/N)**2`` with ``R`` the estimated spring resets of the costliest
+    decision (``decision_resets``, an estimate that runs above the resets counted), not by the physics.
+    """
+    p = config.params
+    K_lo, K_hi, _, v_hi = control_bounds(config)
+    T = config.decision_time
+    media = config.extreme_media()
+    slips = config.force_range / K_lo + v_hi * T
+    loading = max(loading_per_decision(config, m, K_hi, v_hi) for m in media)
+    advance = (loading + slips) / config.unit_length
+    resets = max(decision_resets(config, m, K_hi, v_hi) for m in media) / p.n_springs
+    return {"force": config.max_normalised_force, "slip": (p.K * slips / config.force_unit) ** 2,
+            "size": resets ** 2,
+            "progress": advance if config.progress == "relative" else v_hi / config.v_ref,
+            "work": config.max_normalised_force * advance}
+
+
+def reward_bound(config: TaskConfig) -> float:
+    """An upper bound of ``|reward|`` of one decision: ``sum |w_i|*bound_i`` (``reward_term_bounds``)."""
+    bounds = reward_term_bounds(config)
+    return math.fsum(abs(w) * bounds[name] for name, w in zip(REWARD_TERMS, config.reward_weights) if w != 0.0)
+
+
+#: What lowers each reward term's bound (``reward_term_bounds``), for the message of ``check_reward_scale``.
+REWARD_BOUND_SETTINGS = {
+    "force": "", "slip": "the scene's K, the pulling velocity (v_range[1], or params v) or decision_time, or "
+             "raise K_range[0]",
+    "size": "decision_time, K_range[1], v_range[1] or d*H", "progress": "v_range[1] (params v), or raise K_range[0]",
+    "work": "v_range[1] (params v), or raise K_range[0]",
+}
+
+
+def check_reward_scale(config: TaskConfig) -> None:
+    """``InvalidArgumentError`` if one decision's reward may exceed ``MAX_REWARD`` in magnitude (``reward_bound``):
+    float32 (the SB3 adapter's rewards) could not hold it, nor an episode's return."""
+    total = reward_bound(config)
+    if total <= MAX_REWARD:
+        return
+    bounds = reward_term_bounds(config)
+    weights = dict(zip(REWARD_TERMS, config.reward_weights))
+    worst = max(bounds, key=lambda name: abs(weights[name]) * bounds[name])
+    raise InvalidArgumentError(
+        f"reward_weights: one decision's reward may reach {total:.3g} in magnitude, more than {MAX_REWARD:g} "
+        f"(float32, which holds the SB3 adapter's rewards, ends at 3.4e38): reward_weights[{worst!r}] = "
+        f"{weights[worst]!r} times the term's bound {bounds[worst]:.3g}; lower that weight"
+        + (f" or {REWARD_BOUND_SETTINGS[worst]}" if REWARD_BOUND_SETTINGS[worst] else ""))
 
 
 def cost_text(work: float, n_springs: int) -> str:
