@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 import jam_env
+from jam_env._workers import end_pool, sigint_held, worker_init
 
 from .aggregate import iqm, seed_share, stratified_bootstrap_ci
 from .baselines import run_episodes
@@ -90,12 +91,23 @@ def _steps_done(seed_dir: Path) -> int:
 
 def _train_all(todo: list[dict[str, Any]], workers: int, log=print, train_one=_train_one) -> None:
     """Train the jobs in spawned processes, ``workers`` at a time, with one line per finished seed and,
-    every ``PROGRESS_EVERY`` s, one line with the checkpointed steps of the seeds still training."""
+    every ``PROGRESS_EVERY`` s, one line with the checkpointed steps of the seeds still training.
+
+    Ctrl-C, or any error, ends the trainings at once, as ``jam_env``'s ``ProcessExecutor`` ends its tasks
+    (the same machinery, ``jam_env._workers``: the workers never receive SIGINT, the parent terminates them,
+    ``end_pool``): a seed goes on from its last checkpoint when the study is run again (checkpoints are
+    swapped in whole), instead of every worker saving one first (7-10 s, and tracebacks from workers
+    still starting up) or the parent waiting for the trainings to finish (up to their whole length).
+    """
     # Fresh interpreters: a forked worker inherits this process's thread pools (numba's and
     # torch's OpenMP), which are not fork-safe once an evaluation has started them.
     spawn = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=spawn) as pool:
-        pending = {pool.submit(train_one, job): job for job in todo}
+    pool = None
+    try:
+        with sigint_held():  # the submits start the workers; a Ctrl-C meanwhile lands after the block
+            pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=spawn,
+                                       initializer=worker_init)
+            pending = {pool.submit(train_one, job): job for job in todo}
         while pending:
             done, _ = wait(pending, timeout=PROGRESS_EVERY, return_when=FIRST_COMPLETED)
             for future in done:
@@ -106,6 +118,11 @@ def _train_all(todo: list[dict[str, Any]], workers: int, log=print, train_one=_t
                 running = [f"seed {job['seed']} {_steps_done(Path(job['out'])) / job['timesteps']:.0%}"
                            for job in pending.values()]
                 log("   training: " + ", ".join(running))
+        pool.shutdown()
+    except BaseException:
+        if pool is not None:
+            end_pool(pool)
+        raise
 
 
 def _cached(path: Path, make) -> Any:

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -43,3 +44,57 @@ def interrupt(script: str, *args: str, delay: float = 0.5, timeout: float = 60.0
             proc.kill()
             proc.wait()
     return code, latency, proc.stderr.read()
+
+
+def children_of(pid: int) -> set[int]:
+    """The child processes of ``pid`` (Linux; empty elsewhere)."""
+    kids: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            kids |= {int(k) for k in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return kids
+
+
+def running(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def interrupt_session(command: list[str], target: str, ready: bytes, after: float, env: dict[str, str],
+                      with_stdout: bool = False) -> tuple[int, float, str, set[int]]:
+    """Run ``command`` in a new session and SIGINT it (``target``: "group", as a terminal sends Ctrl-C, or
+    "parent") ``after`` seconds after ``ready`` appears on its stderr (``with_stdout``: its stdout and stderr,
+    merged); returns (exit code, seconds from the signal to the exit, that output, the child processes it
+    had)."""
+    streams = (subprocess.PIPE, subprocess.STDOUT) if with_stdout else (subprocess.DEVNULL, subprocess.PIPE)
+    proc = subprocess.Popen(command, cwd=ROOT, env=env, stdout=streams[0], stderr=streams[1], start_new_session=True)
+    stream = proc.stdout if with_stdout else proc.stderr
+    err = bytearray()
+    reader = threading.Thread(target=lambda: [err.extend(b) for b in iter(lambda: os.read(stream.fileno(), 65536),
+                                                                           b"")])
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120
+        while ready not in err and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert ready in err, err.decode(errors="replace")[-3000:]
+        time.sleep(after)
+        children = children_of(proc.pid)
+        sent = time.monotonic()
+        if target == "group":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=60)
+        latency = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        reader.join(10)
+        stream.close()
+    return code, latency, err.decode(errors="replace"), children

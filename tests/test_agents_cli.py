@@ -11,7 +11,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from interrupt import interrupt
+from interrupt import interrupt, interrupt_session, running
 
 from agents import cli
 
@@ -205,3 +205,44 @@ def test_the_module_entry_point_exits_with_the_status(tmp_path):
     run = subprocess.run([sys.executable, "-m", "agents.oracle", "--seed", "-5"], capture_output=True, text=True,
                          cwd=Path(__file__).resolve().parents[1], timeout=120)
     assert run.returncode == 2 and "--seed must be in [0, 2147483647]; got -5" in one_error_line(run.stderr)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+#: ``python -m agents.study`` as a terminal starts it (``interrupt.py``: SIGINT handled, not ignored); run by
+#: ``runpy`` with ``alter_sys``, so that its spawned workers import it as their main module, as they do then.
+STUDY = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+         "import runpy, sys; sys.argv = ['agents.study', *sys.argv[1:]]; "
+         "runpy.run_module('agents.study', run_name='__main__', alter_sys=True)")
+#: Seconds from the signal to the exit.  Before: 7-10 s to the process group (the workers saved checkpoints),
+#: up to the trainings' whole length to the parent alone (it waited for them); after, about a second idle.
+STUDY_CTRL_C_LATENCY = 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("warm_kernel_cache")
+@pytest.mark.parametrize(("target", "after"), [("group", 1.0), ("parent", 6.0)],
+                         ids=["group-workers-starting", "parent-workers-training"])
+def test_ctrl_c_ends_a_study_at_once_and_it_can_be_resumed(target, after, tmp_path):
+    """SIGINT while the study's workers start (importing torch) or train: the study exits 130 with one line
+    and no traceback from any process, within seconds, its workers gone; the seeds are not recorded as
+    trained, and the directory is taken up again by the same command."""
+    import agents.study as study
+
+    out = tmp_path / "study"
+    argv = ["--out", str(out), "--task", "JamDragStroke-v0", "--seeds", "2", "--workers", "2", "--timesteps",
+            "1000000", "--episodes", "2", "--tune-episodes", "1", "--oracle-horizon", "0",
+            "--env-kwarg", "history_length=8", "--env-kwarg", 'params={"H": 40}']
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    code, latency, output, children = interrupt_session([sys.executable, "-c", STUDY, *argv], target,
+                                                        b"seeds already trained; training 2", after, env,
+                                                        with_stdout=True)
+    print(f"agents.study, SIGINT to the {target} {after} s into training: exit {code} after {latency:.2f} s")
+    assert code == 130, output[-3000:]
+    assert "Traceback" not in output and "KeyboardInterrupt" not in output, output[-3000:]
+    assert output.rstrip().endswith("python -m agents.study: interrupted"), output[-3000:]
+    assert latency < STUDY_CTRL_C_LATENCY, output[-3000:]
+    assert not [pid for pid in children if running(pid)]  # the workers ended with the study
+    for seed in (0, 1):
+        assert not study._finished(out / f"ppo_stiffness_seed{seed}", 1_000_000)
+    settings = json.loads((out / "settings.json").read_text())
+    study.check_study_dir(out, settings)  # the same settings resume this directory

@@ -14,11 +14,11 @@ import signal
 import subprocess
 import sys
 import textwrap
-import threading
 import time
 from pathlib import Path
 
 import pytest
+from interrupt import interrupt_session, running
 
 from jam_env._files import write_atomic
 from jam_env.paper.reproduce import _made_dirs_removed_on_failure
@@ -36,55 +36,9 @@ COMMAND = RESTORE_SIGINT + ("import runpy, sys; sys.argv = ['jam_env', 'reproduc
 CTRL_C_LATENCY = 3.0
 
 
-def _children(pid: int) -> set[int]:
-    """The child processes of ``pid`` (Linux; empty elsewhere)."""
-    kids: set[int] = set()
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            kids |= {int(k) for k in (task / "children").read_text().split()}
-        except OSError:
-            pass
-    return kids
-
-
-def _running(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def _interrupt(argv: list[str], target: str, ready: bytes, after: float) -> tuple[int, float, str, set[int]]:
-    """Run ``python -c COMMAND argv`` in a new session and SIGINT it (``target``: "group" or "parent")
-    ``after`` seconds after ``ready`` appears on its stderr; returns (exit code, seconds from the
-    signal to the exit, stderr, the child processes it had)."""
-    proc = subprocess.Popen([sys.executable, "-c", COMMAND, *argv], cwd=ROOT, env=ENV, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, start_new_session=True)
-    err = bytearray()
-    reader = threading.Thread(target=lambda: [err.extend(b) for b in iter(lambda: os.read(proc.stderr.fileno(),
-                                                                                          65536), b"")])
-    reader.start()
-    try:
-        deadline = time.monotonic() + 120
-        while ready not in err and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert ready in err, err.decode(errors="replace")[-3000:]
-        time.sleep(after)
-        children = _children(proc.pid)
-        sent = time.monotonic()
-        if target == "group":
-            os.killpg(proc.pid, signal.SIGINT)
-        else:
-            proc.send_signal(signal.SIGINT)
-        code = proc.wait(timeout=60)
-        latency = time.monotonic() - sent
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        reader.join(10)
-        proc.stderr.close()
-    return code, latency, err.decode(errors="replace"), children
+    """``interrupt_session`` of ``python -c COMMAND argv``."""
+    return interrupt_session([sys.executable, "-c", COMMAND, *argv], target, ready, after, env=ENV)
 
 
 def _messages(stderr: str) -> list[str]:
@@ -108,7 +62,7 @@ def test_ctrl_c_during_reproduce_exits_130_at_once_and_leaves_no_empty_out(targe
     assert latency < CTRL_C_LATENCY
     if Path("/proc/self/task").exists():
         assert len(children) >= 2  # the two workers, running when the signal came ...
-    assert not [pid for pid in children if _running(pid)]  # ... and ended with the parent
+    assert not [pid for pid in children if running(pid)]  # ... and ended with the parent
     if existing:
         assert out.is_dir() and not any(out.iterdir())  # the user's directory stays, empty
     else:

@@ -20,7 +20,8 @@ Ctrl-C is the caller's: a ``map`` interrupted by ``KeyboardInterrupt`` (or faili
 with any error) cancels what has not run and ends the tasks that are running, at
 once, before it re-raises.  Local worker processes ignore SIGINT, so a Ctrl-C sent
 to the whole process group (what a terminal does) or to the parent alone ends the
-same way: the parent terminates them.
+same way: the parent terminates them (``jam_env._workers``, which ``agents.study``
+uses for its trainings too).
 """
 
 from __future__ import annotations
@@ -30,14 +31,16 @@ import contextlib
 import logging
 import multiprocessing
 import os
-import signal
 import sys
-import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Protocol
 
 from tqdm.auto import tqdm
+
+from ..._workers import end_pool as _end
+from ..._workers import sigint_deferred as _sigint_deferred
+from ..._workers import worker_init as _worker_init
 
 
 class Executor(Protocol):
@@ -61,54 +64,6 @@ class SerialExecutor:
                 out.append(fn(task))
                 bar.update()
         return out
-
-
-@contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C back until the block is done, then deliver it to the handler that was there.
-
-    Forking workers, submitting to them and ending them must not be cut in two by a
-    ``KeyboardInterrupt`` (a worker forked but not yet recorded would outlive the parent); a
-    worker forked meanwhile inherits the holding handler until its initializer ignores SIGINT.
-    Only the main thread has signal handlers: elsewhere this does nothing.
-    """
-    old = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or old is None:
-        yield
-        return
-    caught: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))  # runs a pending Ctrl-C first
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-        if caught:
-            signal.raise_signal(signal.SIGINT)
-
-
-def _worker_init() -> None:
-    """A local worker ignores SIGINT: the parent handles Ctrl-C and terminates its workers."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _end(pool: ProcessPoolExecutor) -> None:
-    """End ``pool`` now: cancel the tasks not started and terminate the workers running the others.
-
-    The pool's manager thread sees the workers die and reaps them itself; joining a worker
-    here at the same time can lose that race (the thread's ``waitpid`` takes the exit status,
-    and this one returns before the thread has recorded it), which left the worker listed as
-    a live child.  So the manager thread is joined first, then the workers.
-    """
-    with _sigint_deferred():
-        processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
-        manager = getattr(pool, "_executor_manager_thread", None)
-        for proc in processes:
-            proc.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
-        if manager is not None:
-            manager.join(timeout=5.0)
-        for proc in processes:
-            proc.join(timeout=5.0)
 
 
 class ProcessExecutor:
