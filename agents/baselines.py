@@ -341,7 +341,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     check_positive(parser, args, ("episodes", "points"))
     check_seed(parser, args)
     json_path = check_out_file(parser, "--json", args.json)  # before the sweep, not after it
-    env_kwargs = {"control": args.control, **parse_env_overrides(args.env_kwarg)}
+    env_kwargs = {"control": args.control, **parse_env_overrides(args.env_kwarg, parser)}
     try:
         task_config(env_kwargs)
     except ValueError as err:

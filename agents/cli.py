@@ -130,12 +130,18 @@ def write_text_atomic(path: str | Path, text: str) -> None:
         tmp.write_text(text)
 
 
-def parse_env_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` strings to env kwargs; values parsed as JSON when possible (``decision_time=5``)."""
+def parse_env_overrides(items: Sequence[str], parser: argparse.ArgumentParser | None = None) -> dict[str, Any]:
+    """``KEY=VALUE`` strings to env kwargs; values parsed as JSON when possible (``decision_time=5``).
+
+    An item without ``=`` is a usage error: ``parser.error`` (``<prog>: error: ...``, exit 2), or ``ToolError``
+    without a parser."""
     out: dict[str, Any] = {}
     for item in items or []:
         if "=" not in item:
-            raise SystemExit(f"--env-kwarg expects KEY=VALUE; got {item!r}")
+            message = f"--env-kwarg expects KEY=VALUE; got {item!r}"
+            if parser is not None:
+                parser.error(message)
+            raise ToolError(message)
         key, value = item.split("=", 1)
         try:
             out[key] = json.loads(value)
@@ -194,7 +200,7 @@ def task_env_kwargs(parser: argparse.ArgumentParser, task: str, overrides: list[
     (``check_env_kwargs``)."""
     if task not in jam_env.TASK_IDS:
         parser.error(f"--task must be one of {sorted(jam_env.TASK_IDS)}; got {task!r}")
-    env_kwargs = {**jam_env.TASK_IDS[task], **parse_env_overrides(overrides)}
+    env_kwargs = {**jam_env.TASK_IDS[task], **parse_env_overrides(overrides, parser)}
     check_env_kwargs(parser, env_kwargs, controls, num_envs)
     return env_kwargs
 

@@ -424,7 +424,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--{flag} {target!r}: must be a file path in an existing directory")
     if args.task is not None and args.model is not None:
         parser.error("--task: a model is evaluated on the task it was trained on (change a setting with --env-kwarg)")
-    overrides = parse_env_overrides(args.env_kwarg)
+    overrides = parse_env_overrides(args.env_kwarg, parser)
     # Without a model, a registered task's settings; with one, the settings it was trained with (below).
     env_kwargs = overrides if args.model is not None else {**jam_env.TASK_IDS[args.task or "JamDrag-v0"], **overrides}
     control = args.control

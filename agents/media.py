@@ -349,7 +349,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--media must be at least 2, --per-decade and --episodes at least 1")
     out = check_out_dir(parser, args.out)
     kwargs = {**jam_env.TASK_IDS["JamDrag-v0"], "stop_stroke": None, "workspace": None,
-              "K_range": tuple(args.K_range), **parse_env_overrides(args.env_kwarg)}
+              "K_range": tuple(args.K_range), **parse_env_overrides(args.env_kwarg, parser)}
     try:
         task_config(kwargs)
     except ValueError as err:

@@ -181,7 +181,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--episodes must be at least 1; got {args.episodes}")
     if not 1 <= args.levels <= 64:
         parser.error(f"--levels must be in [1, 64]; got {args.levels}")
-    kwargs = {**parse_env_overrides(args.env_kwarg), "control": args.control}
+    kwargs = {**parse_env_overrides(args.env_kwarg, parser), "control": args.control}
     try:
         planner = PlannerController(kwargs, horizon=args.horizon, levels=np.linspace(-1, 1, args.levels),
                                     candidates=args.candidates)

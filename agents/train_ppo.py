@@ -334,7 +334,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         recipe = Recipe.load(args.hyperparams, args.task)
     except HyperparamError as err:
         parser.error(str(err))
-    env_kwargs = parse_env_overrides(args.env_kwarg)
+    env_kwargs = parse_env_overrides(args.env_kwarg, parser)
     check_env_kwargs(parser, recipe.task_kwargs(env_kwargs), [args.control], recipe.n_envs)
     result = train(out=args.out, timesteps=args.timesteps, seed=args.seed, task=args.task, control=args.control,
                    env_kwargs=env_kwargs, resume=args.resume,

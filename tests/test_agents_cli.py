@@ -97,10 +97,12 @@ def _tool(name: str):
     ("train_ppo", ["--seed", "-1"]), ("oracle", ["--seed", "-1"]), ("baselines", ["--seed", "-1"]),
     ("train_rllib", ["--seed", "-1"]), ("train_ppo", ["--seed", str(2**40)]),
     ("baselines", ["--episodes", "0"]), ("train_ppo", ["--env-kwarg", "burn_in=1e6"]),
+    *((tool, ["--env-kwarg", "noequals"]) for tool in ("media", "study", "main", "evaluate", "oracle", "baselines",
+                                                       "train_ppo")),
 ])
 def test_bad_arguments_are_one_line_and_exit_2_before_any_work(tool, argv, tmp_path, capsys):
     """``--seed -1`` gave a ValueError traceback in train_ppo and the oracle; ``--env-kwarg burn_in=1e6``
-    with ``--timesteps 10`` ran for minutes."""
+    with ``--timesteps 10`` ran for minutes; ``--env-kwarg noequals`` exited 1 without the ``error:`` line."""
     out = tmp_path / "run"
     extra = ["--out", str(out)] if tool in ("train_ppo", "train_rllib") else []
     with pytest.raises(SystemExit) as exc:
