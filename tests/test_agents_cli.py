@@ -201,6 +201,20 @@ def test_ctrl_c_exits_130_without_a_traceback(where, extra, tmp_path):
         assert (tmp_path / "run" / "checkpoint" / "model.zip").is_file()
 
 
+@pytest.mark.parametrize("tool", ["media", "study"])
+def test_a_jam_env_that_cannot_be_imported_is_one_line_even_for_help(tool):
+    """``NUMBA_DISABLE_JIT=1 python -m agents.media --help`` printed the ImportError's traceback: the tool's
+    module imports jam_env before its main (and its error handling) runs."""
+    import subprocess
+
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    run = subprocess.run([sys.executable, "-m", f"agents.{tool}", "--help"], capture_output=True, text=True,
+                         cwd=ROOT, env=env, timeout=120)
+    assert run.returncode == 2 and not run.stdout, run.stderr
+    line = one_error_line(run.stderr)
+    assert line.startswith(f"python -m agents.{tool}: error: ") and "NUMBA_DISABLE_JIT" in line
+
+
 def test_the_module_entry_point_exits_with_the_status(tmp_path):
     import subprocess
 
