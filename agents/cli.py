@@ -216,6 +216,47 @@ def check_env_kwargs(parser: argparse.ArgumentParser, env_kwargs: dict[str, Any]
             parser.error(f"--env-kwarg: {err}")
 
 
+# ----------------------------------------------------------------- budgets
+#: A run estimated to take longer than this is refused as absurd (a year); one estimated above
+#: ``ANNOUNCE_SECONDS`` has its estimate printed before it starts.
+MAX_RUN_SECONDS = 365.25 * 86400.0
+ANNOUNCE_SECONDS = 60.0
+#: Bytes a tool holds per cell of a constant table (``media.constant_table``: every K in every medium, once per
+#: episode): its returns and reward terms, then ``to_dict`` and its JSON text; measured 1070 at the peak.
+TABLE_BYTES_PER_CELL = 1200
+#: Bytes per episode of one controller in an evaluation: its per-episode arrays (``baselines.EpisodeStats``),
+#: then ``evaluate.summarise``'s lists and their JSON text; measured 6400 at the peak.
+EPISODE_BYTES = 7000
+
+
+def duration_text(seconds: float) -> str:
+    """``seconds`` in words: ``"42 s"``, ``"3.5 min"``, ``"2.1 h"``, ``"12 days"``, ``"3.2e+07 years"``."""
+    for unit, size, least in (("years", 365.25 * 86400.0, 2), ("days", 86400.0, 2), ("h", 3600.0, 1),
+                              ("min", 60.0, 1)):
+        if seconds >= least * size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.0f} s"
+
+
+def check_budget(parser: argparse.ArgumentParser, what: str, *, nbytes: float, seconds: float, hint: str,
+                 log: Callable[[str], Any] = print) -> None:
+    """Before any work: argparse's error (exit 2) naming ``what`` and the estimate if it needs more memory than
+    this machine has (``jam_env.engine.memory.physical_memory``, as the envs refuse their arrays) or is estimated
+    to take longer than ``MAX_RUN_SECONDS``; ``hint`` says which options lower it.  A run estimated above
+    ``ANNOUNCE_SECONDS`` prints its estimate (``log``)."""
+    from jam_env.engine.memory import physical_memory
+
+    total = physical_memory()
+    if total is not None and not nbytes <= total:
+        parser.error(f"{what} needs an estimated {nbytes:.3g} bytes ({nbytes / 2**30:.3g} GiB), more than the "
+                     f"{total / 2**30:.3g} GiB of physical memory; {hint}")
+    if not seconds <= MAX_RUN_SECONDS:
+        parser.error(f"{what} is estimated to take {duration_text(seconds)}, more than {duration_text(MAX_RUN_SECONDS)}"
+                     f"; {hint}")
+    if seconds > ANNOUNCE_SECONDS:
+        log(f"{parser.prog}: {what} is estimated to take about {duration_text(seconds)} on this machine")
+
+
 SETTINGS_FILE = "settings.json"
 
 

@@ -36,6 +36,9 @@ from .baselines import Controller, run_episodes
 from .cli import tool_main
 from .envs import episode_k_t, task_config
 
+#: Largest ``--media`` and ``--episodes`` (so that every count and estimate stays a float) and ``--per-decade``.
+COUNT_MAX, PER_DECADE_MAX = 2**62, 10**6
+
 #: Where in each bin of log k0 the tuning media and the evaluation media sit.
 TRAIN_OFFSET = 0.25
 EVAL_OFFSET = 0.5
@@ -60,11 +63,49 @@ def action_for_K(env_kwargs: dict[str, Any], K: Any) -> Any:
     return float(a) if a.ndim == 0 else a
 
 
+def K_grid_size(env_kwargs: dict[str, Any], per_decade: int = 8) -> int:
+    """How many values ``K_grid`` holds (without making them)."""
+    lo, hi = task_config(env_kwargs).K_range
+    return max(2, int(round(per_decade * math.log10(hi / lo))) + 1)
+
+
 def K_grid(env_kwargs: dict[str, Any], per_decade: int = 8) -> list[float]:
     """Log-spaced ``K`` over the task's ``K_range``, ``per_decade`` per decade, both ends included."""
     lo, hi = task_config(env_kwargs).K_range
-    n = max(2, int(round(per_decade * math.log10(hi / lo))) + 1)
-    return [float(k) for k in np.geomspace(lo, hi, n)]
+    return [float(k) for k in np.geomspace(lo, hi, K_grid_size(env_kwargs, per_decade))]
+
+
+#: Media and ``K`` values an estimate of a grid's cost samples at most (log-spaced over the grid's range).
+COST_SAMPLES = 9
+
+
+def decision_seconds(env_kwargs: dict[str, Any], K_values: Sequence[float] | None = None) -> float:
+    """Estimated seconds of one decision, averaged over the prior's media and ``K_values`` (default: the task's
+    ``K_range``): ``jam_env``'s own estimate of a decision's cost (``task.config.decision_work``, what the envs
+    refuse settings by), at up to ``COST_SAMPLES`` media and ``K`` values log-spaced over their ranges."""
+    from jam_env.task.config import decision_work, seconds
+
+    config = task_config(env_kwargs)
+    lo, hi = prior_k0(env_kwargs)
+    K_lo, K_hi = (min(K_values), max(K_values)) if K_values is not None else config.K_range
+    media = [config.params.replace(k0=float(k0)) for k0 in np.geomspace(lo, hi, COST_SAMPLES if hi > lo else 1)]
+    Ks = np.geomspace(K_lo, K_hi, COST_SAMPLES if K_hi > K_lo else 1)
+    if config.control == "velocity":
+        Ks = [config.params.K]
+    v = config.v_range[1] if config.control in ("velocity", "both") else config.params.v
+    return float(np.mean([seconds(decision_work(config, p, float(K), v)) for p in media for K in Ks]))
+
+
+def constant_table_cost(env_kwargs: dict[str, Any], n_media: int, n_K: int, n_episodes: int,
+                        K_values: Sequence[float] | None = None) -> tuple[float, float]:
+    """``(bytes, seconds)`` estimated for ``constant_table`` over ``n_media`` media, ``n_K`` constants and
+    ``n_episodes`` episodes of up to ``MAX_EPISODE_STEPS`` decisions: ``TABLE_BYTES_PER_CELL`` per cell and
+    ``decision_seconds`` per decision."""
+    from .cli import TABLE_BYTES_PER_CELL
+
+    cells = n_media * n_K * n_episodes
+    return (float(cells) * TABLE_BYTES_PER_CELL,
+            float(cells) * jam_env.MAX_EPISODE_STEPS * decision_seconds(env_kwargs, K_values))
 
 
 @dataclass
@@ -328,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import argparse
     from pathlib import Path
 
-    from .cli import check_out_dir, parse_env_overrides, write_json_atomic
+    from .cli import check_at_least, check_budget, check_out_dir, parse_env_overrides, write_json_atomic
 
     parser = argparse.ArgumentParser(
         prog="python -m agents.media",
@@ -347,6 +388,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.media < 2 or args.per_decade < 1 or args.episodes < 1:
         parser.error("--media must be at least 2, --per-decade and --episodes at least 1")
+    check_at_least(parser, args, ("media", "episodes"), 1, COUNT_MAX)
+    check_at_least(parser, args, ("per_decade",), 1, PER_DECADE_MAX)
     out = check_out_dir(parser, args.out)
     kwargs = {**jam_env.TASK_IDS["JamDrag-v0"], "stop_stroke": None, "workspace": None,
               "K_range": tuple(args.K_range), **parse_env_overrides(args.env_kwarg, parser)}
@@ -354,6 +397,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         task_config(kwargs)
     except ValueError as err:
         parser.error(str(err))
+    for w in args.slip_weights:  # a cost: finite, not negative, and one the task accepts (its reward's bound)
+        if not (math.isfinite(w) and w >= 0):
+            parser.error(f"--slip-weights must be finite and at least 0 (the slips' cost); got {w}")
+        try:
+            task_config({**kwargs, "reward_weights": {**kwargs.get("reward_weights", {}), "slip": w}})
+        except ValueError as err:
+            parser.error(f"--slip-weights {w:g}: {err}")
+    n_K = K_grid_size(kwargs, args.per_decade)
+    nbytes, seconds = constant_table_cost(kwargs, args.media, n_K, args.episodes)
+    check_budget(parser, f"the table of {args.media} media x {n_K} K x {args.episodes} episodes", nbytes=nbytes,
+                 seconds=seconds, hint="lower --media, --per-decade or --episodes")
     media = media_grid(kwargs, args.media, 0.5)
     table = constant_table(kwargs, media, K_grid(kwargs, args.per_decade), n_episodes=args.episodes, seed=10**9)
     rows = weight_study(table, args.slip_weights)

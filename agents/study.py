@@ -40,8 +40,29 @@ from jam_env._workers import end_pool, sigint_held, worker_init
 
 from .aggregate import iqm, seed_share, stratified_bootstrap_ci
 from .baselines import run_episodes
-from .cli import check_out_dir, check_positive, claim_results_dir, task_env_kwargs, tool_main, write_json_atomic
-from .evaluate import EVAL_SEED, evaluate, evaluation_media, oracle_settings, summarise, tune_baselines
+from .cli import (
+    EPISODE_BYTES,
+    check_at_least,
+    check_budget,
+    check_out_dir,
+    check_positive,
+    claim_results_dir,
+    task_env_kwargs,
+    tool_main,
+    write_json_atomic,
+)
+from .envs import task_config
+from .evaluate import (
+    EVAL_SEED,
+    TABLE_MEDIA,
+    TABLE_PER_DECADE,
+    evaluate,
+    evaluation_media,
+    oracle_settings,
+    summarise,
+    tune_baselines,
+)
+from .media import COUNT_MAX, K_grid_size, constant_table_cost, decision_seconds
 from .models import PolicyController
 from .train_ppo import train
 
@@ -123,6 +144,43 @@ def _train_all(todo: list[dict[str, Any]], workers: int, log=print, train_one=_t
         if pool is not None:
             end_pool(pool)
         raise
+
+
+#: PPO's training speed per process on the 2-core machine, two trainings at a time (docs/agents.md, "The
+#: study": about 6 000 steps/s each), for the study's time estimate.
+PPO_STEPS_PER_SECOND = 6000.0
+#: Controllers an evaluation plays besides the PPO seeds (the best constant, the threshold rule, random; with a
+#: prior the clairvoyant constant, the probe rule and the workspace controller), and the probe rule's candidates.
+REFERENCE_CONTROLLERS, PROBE_CANDIDATES = 6, 12
+
+
+def study_cost(env_kwargs: dict[str, Any], controls: Sequence[str], seeds: int, timesteps: int, episodes: int,
+               tune_episodes: int, workers: int) -> tuple[float, float]:
+    """``(bytes, seconds)`` estimated for a study (the oracle not counted): the trainings at
+    ``PPO_STEPS_PER_SECOND``, ``workers`` at a time; per control the baselines' tuning (with a prior, the
+    constant table of ``evaluate.TABLE_MEDIA`` training media, ``media.constant_table_cost``, and the probe and
+    threshold rules' candidates on its media) and the held-out evaluation of every controller and seed, at
+    ``media.decision_seconds`` per decision.  The memory is the largest of one control's table and tuning
+    episodes, or of its evaluation (``cli.EPISODE_BYTES`` per episode of each controller)."""
+    seconds = len(controls) * seeds * timesteps / PPO_STEPS_PER_SECOND / min(workers, seeds)
+    nbytes = 0.0
+    for control in controls:
+        kwargs = {**env_kwargs, "control": control}
+        config = task_config(kwargs)
+        episode = jam_env.MAX_EPISODE_STEPS * decision_seconds(kwargs)
+        rule_candidates = 8 if control == "stiffness" else 24
+        if config.medium_prior is not None:
+            n_K = K_grid_size(kwargs, TABLE_PER_DECADE)
+            table_bytes, table_seconds = constant_table_cost(kwargs, TABLE_MEDIA, n_K, tune_episodes)
+            tuning = tune_episodes * TABLE_MEDIA
+            tune_episodes_played = tuning * (PROBE_CANDIDATES + rule_candidates)
+        else:
+            table_bytes, table_seconds, tuning = 0.0, 0.0, tune_episodes
+            tune_episodes_played = tune_episodes * (9 ** config.action_dim + rule_candidates)
+        evaluated = episodes * (REFERENCE_CONTROLLERS + seeds)
+        seconds += table_seconds + (tune_episodes_played + evaluated) * episode
+        nbytes = max(nbytes, table_bytes + float(tuning) * EPISODE_BYTES, float(evaluated) * EPISODE_BYTES)
+    return nbytes, seconds
 
 
 def _cached(path: Path, make) -> Any:
@@ -313,8 +371,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--workers must be in [1, {os.cpu_count() or 1}]; got {args.workers}")
     if args.oracle_horizon is not None and args.oracle_horizon < 0:
         parser.error(f"--oracle-horizon must be >= 0; got {args.oracle_horizon}")
+    check_at_least(parser, args, ("seeds", "timesteps", "episodes", "tune_episodes"), 1, COUNT_MAX)
     out = check_out_dir(parser, args.out)
     env_kwargs = task_env_kwargs(parser, args.task, args.env_kwarg, args.control)
+    nbytes, seconds = study_cost(env_kwargs, args.control, args.seeds, args.timesteps, args.episodes,
+                                 args.tune_episodes, args.workers)
+    check_budget(parser, f"a study of {args.seeds} seeds x {args.timesteps} steps, {args.tune_episodes} tuning and "
+                 f"{args.episodes} held-out episodes per control ({', '.join(args.control)})", nbytes=nbytes,
+                 seconds=seconds, hint="lower --seeds, --timesteps, --tune-episodes or --episodes",
+                 log=lambda line: print(line, flush=True))
     settings = {"kind": "jam_env study", "task": args.task, "env_kwargs": json.loads(json.dumps(env_kwargs)),
                 "timesteps": args.timesteps,
                 "episodes": args.episodes, "tune_episodes": args.tune_episodes,

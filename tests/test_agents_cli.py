@@ -201,6 +201,53 @@ def test_ctrl_c_exits_130_without_a_traceback(where, extra, tmp_path):
         assert (tmp_path / "run" / "checkpoint" / "model.zip").is_file()
 
 
+@pytest.mark.parametrize(("tool", "argv", "fragments"), [
+    ("media", ["--media", "100000000"], ["100000000 media x 17 K x 8 episodes needs an estimated", "GiB of physical"]),
+    ("media", ["--episodes", "100000000000"], ["x 100000000000 episodes needs an estimated", "lower --media"]),
+    ("media", ["--slip-weights", "nan", "-1", "inf"], ["--slip-weights must be finite and at least 0", "got nan"]),
+    ("media", ["--slip-weights", "-1"], ["--slip-weights must be finite and at least 0", "got -1.0"]),
+    ("media", ["--slip-weights", "1e13"], ["--slip-weights 1e+13: reward_weights['slip']"]),
+    ("study", ["--tune-episodes", "99999999999"], ["99999999999 tuning", "needs an estimated", "physical memory"]),
+    ("study", ["--episodes", "100000000000"], ["100000000000 held-out episodes", "needs an estimated"]),
+    ("study", ["--timesteps", "99999999999999999999"], ["--timesteps must be in [1, 4611686018427387904]"]),
+    ("study", ["--timesteps", str(10**15)], ["is estimated to take", "years, more than 365 days"]),
+])
+def test_budgets_that_cannot_be_met_and_nan_weights_are_refused_before_any_work(tool, argv, fragments, tmp_path,
+                                                                                monkeypatch, capsys):
+    """``agents.media --media 100000000`` and ``--episodes 100000000000``, ``agents.study --tune-episodes
+    99999999999`` failed late (after training PPO) with a traceback, ``--timesteps 10**20`` was accepted and
+    ``--slip-weights nan -1 inf`` wrote NaN into table.json: the memory and time are estimated first."""
+    import agents.media
+    import agents.study
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("work started before the budget was checked")
+
+    monkeypatch.setattr(agents.media, "constant_table", no_work)
+    monkeypatch.setattr(agents.study, "study_control", no_work)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        _tool(tool)([*argv, "--out", str(out)])
+    assert exc.value.code == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert all(f in line for f in fragments), line
+    assert not out.exists()
+
+
+def test_a_long_study_prints_its_estimate_before_it_starts(tmp_path, monkeypatch, capsys):
+    import agents.study
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(agents.study, "study_control", stop)
+    with pytest.raises(SystemExit) as exc:
+        _tool("study")(["--out", str(tmp_path / "study")])
+    assert exc.value.code == 130
+    assert "a study of 5 seeds x 1000000 steps, 4 tuning and 64 held-out episodes per control (stiffness) is " \
+           "estimated to take about" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("tool", ["media", "study"])
 def test_a_jam_env_that_cannot_be_imported_is_one_line_even_for_help(tool):
     """``NUMBA_DISABLE_JIT=1 python -m agents.media --help`` printed the ImportError's traceback: the tool's
