@@ -20,7 +20,7 @@ def test_a_reward_that_float32_cannot_hold_is_refused_naming_the_weight():
                                                    r"1e\+35 .*reward_weights\['slip'\] = 1000000000000\.0"):
         JamDragEnv(**EXTREME, reward_weights={"slip": 1e12})
     with pytest.raises(InvalidArgumentError, match=r"reward_weights\['progress'\]"):
-        TaskConfig.from_kwargs(control="velocity", v_range=(0.0, 10.0), params={"v": 1e-30}, progress="medium",
+        TaskConfig.from_kwargs(control="velocity", v_range=(0.1, 10.0), params={"v": 1e-30}, progress="medium",
                                reward_weights={"progress": 1e12})
 
 
@@ -32,7 +32,7 @@ def test_the_registered_tasks_are_far_inside_the_bound(task_id):
 @pytest.mark.parametrize("kwargs", [
     dict(EXTREME, reward_weights={"slip": 1.0, "size": 1.0}),
     dict(jam_env.TASK_IDS["JamDrag-v0"], reward_weights={"force": 1.0, "size": 1.0}),
-    dict(control="both", K_range=(0.5, 50.0), v_range=(0.0, 3.0), decision_time=20.0, params={"H": 40},
+    dict(control="both", K_range=(0.5, 50.0), v_range=(0.5, 3.0), decision_time=20.0, params={"H": 40},
          reward_weights={"force": 1.0, "size": 1.0}, stop_stroke=None),
     dict(params={"H": 40, "exact": False, "K": 30.0}, K_range=(1.0, 1e3), progress="medium", stop_stroke=None),
 ])
