@@ -8,6 +8,7 @@ import os
 import sys
 import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -304,7 +305,12 @@ def test_ctrl_c_ends_a_study_at_once_and_it_can_be_resumed(target, after, tmp_pa
     assert "Traceback" not in output and "KeyboardInterrupt" not in output, output[-3000:]
     assert output.rstrip().endswith("python -m agents.study: interrupted"), output[-3000:]
     assert latency < STUDY_CTRL_C_LATENCY, output[-3000:]
-    assert not [pid for pid in children if running(pid)]  # the workers ended with the study
+    # The workers ended with the study; multiprocessing's resource tracker (a child of spawn) ends on its own
+    # when it reads the study's end, a moment later.
+    deadline = time.monotonic() + 10.0
+    while [pid for pid in children if running(pid)] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [pid for pid in children if running(pid)]
     for seed in (0, 1):
         assert not study._finished(out / f"ppo_stiffness_seed{seed}", 1_000_000)
     settings = json.loads((out / "settings.json").read_text())
