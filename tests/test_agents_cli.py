@@ -8,10 +8,11 @@ import os
 import sys
 import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
-from interrupt import interrupt
+from interrupt import interrupt, interrupt_session, running
 
 from agents import cli
 
@@ -97,10 +98,12 @@ def _tool(name: str):
     ("train_ppo", ["--seed", "-1"]), ("oracle", ["--seed", "-1"]), ("baselines", ["--seed", "-1"]),
     ("train_rllib", ["--seed", "-1"]), ("train_ppo", ["--seed", str(2**40)]),
     ("baselines", ["--episodes", "0"]), ("train_ppo", ["--env-kwarg", "burn_in=1e6"]),
+    *((tool, ["--env-kwarg", "noequals"]) for tool in ("media", "study", "main", "evaluate", "oracle", "baselines",
+                                                       "train_ppo")),
 ])
 def test_bad_arguments_are_one_line_and_exit_2_before_any_work(tool, argv, tmp_path, capsys):
     """``--seed -1`` gave a ValueError traceback in train_ppo and the oracle; ``--env-kwarg burn_in=1e6``
-    with ``--timesteps 10`` ran for minutes."""
+    with ``--timesteps 10`` ran for minutes; ``--env-kwarg noequals`` exited 1 without the ``error:`` line."""
     out = tmp_path / "run"
     extra = ["--out", str(out)] if tool in ("train_ppo", "train_rllib") else []
     with pytest.raises(SystemExit) as exc:
@@ -199,9 +202,116 @@ def test_ctrl_c_exits_130_without_a_traceback(where, extra, tmp_path):
         assert (tmp_path / "run" / "checkpoint" / "model.zip").is_file()
 
 
+@pytest.mark.parametrize(("tool", "argv", "fragments"), [
+    ("media", ["--media", "100000000"], ["100000000 media x 17 K x 8 episodes needs an estimated", "GiB of physical"]),
+    ("media", ["--episodes", "100000000000"], ["x 100000000000 episodes needs an estimated", "lower --media"]),
+    ("media", ["--slip-weights", "nan", "-1", "inf"], ["--slip-weights must be finite and at least 0", "got nan"]),
+    ("media", ["--slip-weights", "-1"], ["--slip-weights must be finite and at least 0", "got -1.0"]),
+    ("media", ["--slip-weights", "1e13"], ["--slip-weights 1e+13: reward_weights['slip']"]),
+    ("study", ["--tune-episodes", "99999999999"], ["99999999999 tuning", "needs an estimated", "physical memory"]),
+    ("study", ["--episodes", "100000000000"], ["100000000000 held-out episodes", "needs an estimated"]),
+    ("study", ["--timesteps", "99999999999999999999"], ["--timesteps must be in [1, 4611686018427387904]"]),
+    ("study", ["--timesteps", str(10**15)], ["is estimated to take", "years, more than 365 days"]),
+])
+def test_budgets_that_cannot_be_met_and_nan_weights_are_refused_before_any_work(tool, argv, fragments, tmp_path,
+                                                                                monkeypatch, capsys):
+    """``agents.media --media 100000000`` and ``--episodes 100000000000``, ``agents.study --tune-episodes
+    99999999999`` failed late (after training PPO) with a traceback, ``--timesteps 10**20`` was accepted and
+    ``--slip-weights nan -1 inf`` wrote NaN into table.json: the memory and time are estimated first."""
+    import agents.media
+    import agents.study
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("work started before the budget was checked")
+
+    monkeypatch.setattr(agents.media, "constant_table", no_work)
+    monkeypatch.setattr(agents.study, "study_control", no_work)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        _tool(tool)([*argv, "--out", str(out)])
+    assert exc.value.code == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert all(f in line for f in fragments), line
+    assert not out.exists()
+
+
+def test_a_long_study_prints_its_estimate_before_it_starts(tmp_path, monkeypatch, capsys):
+    import agents.study
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(agents.study, "study_control", stop)
+    with pytest.raises(SystemExit) as exc:
+        _tool("study")(["--out", str(tmp_path / "study")])
+    assert exc.value.code == 130
+    assert "a study of 5 seeds x 1000000 steps, 4 tuning and 64 held-out episodes per control (stiffness) is " \
+           "estimated to take about" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("tool", ["media", "study"])
+def test_a_jam_env_that_cannot_be_imported_is_one_line_even_for_help(tool):
+    """``NUMBA_DISABLE_JIT=1 python -m agents.media --help`` printed the ImportError's traceback: the tool's
+    module imports jam_env before its main (and its error handling) runs."""
+    import subprocess
+
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    run = subprocess.run([sys.executable, "-m", f"agents.{tool}", "--help"], capture_output=True, text=True,
+                         cwd=ROOT, env=env, timeout=120)
+    assert run.returncode == 2 and not run.stdout, run.stderr
+    line = one_error_line(run.stderr)
+    assert line.startswith(f"python -m agents.{tool}: error: ") and "NUMBA_DISABLE_JIT" in line
+
+
 def test_the_module_entry_point_exits_with_the_status(tmp_path):
     import subprocess
 
     run = subprocess.run([sys.executable, "-m", "agents.oracle", "--seed", "-5"], capture_output=True, text=True,
                          cwd=Path(__file__).resolve().parents[1], timeout=120)
     assert run.returncode == 2 and "--seed must be in [0, 2147483647]; got -5" in one_error_line(run.stderr)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+#: ``python -m agents.study`` as a terminal starts it (``interrupt.py``: SIGINT handled, not ignored); run by
+#: ``runpy`` with ``alter_sys``, so that its spawned workers import it as their main module, as they do then.
+STUDY = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+         "import runpy, sys; sys.argv = ['agents.study', *sys.argv[1:]]; "
+         "runpy.run_module('agents.study', run_name='__main__', alter_sys=True)")
+#: Seconds from the signal to the exit.  Before: 7-10 s to the process group (the workers saved checkpoints),
+#: up to the trainings' whole length to the parent alone (it waited for them); after, about a second idle.
+STUDY_CTRL_C_LATENCY = 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.usefixtures("warm_kernel_cache")
+@pytest.mark.parametrize(("target", "after"), [("group", 1.0), ("parent", 6.0)],
+                         ids=["group-workers-starting", "parent-workers-training"])
+def test_ctrl_c_ends_a_study_at_once_and_it_can_be_resumed(target, after, tmp_path):
+    """SIGINT while the study's workers start (importing torch) or train: the study exits 130 with one line
+    and no traceback from any process, within seconds, its workers gone; the seeds are not recorded as
+    trained, and the directory is taken up again by the same command."""
+    import agents.study as study
+
+    out = tmp_path / "study"
+    argv = ["--out", str(out), "--task", "JamDragStroke-v0", "--seeds", "2", "--workers", "2", "--timesteps",
+            "1000000", "--episodes", "2", "--tune-episodes", "1", "--oracle-horizon", "0",
+            "--env-kwarg", "history_length=8", "--env-kwarg", 'params={"H": 40}']
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    code, latency, output, children = interrupt_session([sys.executable, "-c", STUDY, *argv], target,
+                                                        b"seeds already trained; training 2", after, env,
+                                                        with_stdout=True)
+    print(f"agents.study, SIGINT to the {target} {after} s into training: exit {code} after {latency:.2f} s")
+    assert code == 130, output[-3000:]
+    assert "Traceback" not in output and "KeyboardInterrupt" not in output, output[-3000:]
+    assert output.rstrip().endswith("python -m agents.study: interrupted"), output[-3000:]
+    assert latency < STUDY_CTRL_C_LATENCY, output[-3000:]
+    # The workers ended with the study; multiprocessing's resource tracker (a child of spawn) ends on its own
+    # when it reads the study's end, a moment later.
+    deadline = time.monotonic() + 10.0
+    while [pid for pid in children if running(pid)] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [pid for pid in children if running(pid)]
+    for seed in (0, 1):
+        assert not study._finished(out / f"ppo_stiffness_seed{seed}", 1_000_000)
+    settings = json.loads((out / "settings.json").read_text())
+    study.check_study_dir(out, settings)  # the same settings resume this directory
