@@ -255,7 +255,7 @@ def test_constraints_match_declared_lower_bounds():
     except ModuleNotFoundError:  # Python 3.10
         pytest.skip("needs tomllib")
     deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
-    bounds = dict(d.replace(" ", "").split(">=") for d in deps)
+    bounds = dict(d.replace(" ", "").split(",")[0].split(">=") for d in deps)  # a ceiling may follow (numba)
     pins = dict(line.split("==") for line in CONSTRAINTS_MIN.read_text().split("\n")
                 if line and not line.startswith("#"))
     assert set(bounds) == CORE

@@ -253,9 +253,9 @@ def test_reproduce_with_ray_executor_equals_serial(cluster, tmp_path):
     run = subprocess.run([sys.executable, "-m", "jam_env", "reproduce", "--quick", "--no-figures", "--executor", "ray",
                           "--address", cluster, "--out", str(ray_out)], cwd=ROOT, env=_env(), capture_output=True,
                          text=True, timeout=240)
-    assert run.returncode in (0, 3), run.stderr[-3000:]  # 3: the run finished and a claim failed
+    assert run.returncode in (0, 3), run.stderr[-3000:]  # 3: the run finished and a claim failed (not a known one)
     claims = json.loads((ray_out / "results.json").read_text())["claims"]
-    assert run.returncode == (0 if all(c["pass"] for c in claims) else 3), run.stderr[-3000:]
+    assert run.returncode == (0 if all(c["pass"] or c["known"] for c in claims) else 3), run.stderr[-3000:]
     reproduce(serial_out, quick=True, executor=SerialExecutor(progress=False), figures=False)
     docs = [json.loads((d / "results.json").read_text()) for d in (ray_out, serial_out)]
     for doc in docs:
