@@ -47,7 +47,6 @@ import numpy as np
 from numba import njit, prange
 
 from . import fast
-from .bed import BedArrays
 from .jit import INLINE_KERNEL, KERNEL
 from .kernels_common import (
     STAT_FORCE_DROP_SUM,
@@ -241,9 +240,9 @@ def run_stage(springs, queue, med, K, dU, n_steps, done, stats, budget, no_i, no
     """The ``n_steps - done`` steps left of a stage (a burn-in or a decision) within ``budget``
     (``fast.fast_run``); returns ``(finished, work_done)``."""
     left = n_steps - done
-    uniform = BedArrays(no_f, no_f, no_f, no_f, no_i, no_f, no_i, no_i)  # the task's media are uniform beds
     steps, _, work = fast.fast_run(springs, queue, med, K, dU, left,
-                                   fast.Recording(0, 0, no_f, False, no_i, no_i, no_f, no_i, stats), budget, uniform)
+                                   fast.Recording(0, 0, no_f, False, no_i, no_i, no_f, no_i, stats), budget,
+                                   None)  # the task's media are uniform beds
     return steps == left, work
 
 

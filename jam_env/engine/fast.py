@@ -30,7 +30,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .bed import B_BASE, B_DT, B_K_T, B_V, bed_k_t, count_depths, is_layered, layer_at, move_spring
+from .bed import B_BASE, B_DT, B_K_T, B_V, bed_k_t, count_depths, layer_at, move_spring
 from .failure_queue import queue_build, queue_peek, queue_pop, queue_push
 from .jit import INLINE_KERNEL, KERNEL
 from .kernels_common import add_avalanche, add_force_steps, add_slip_work, loading_compression, write_record
@@ -155,12 +155,11 @@ def fast_cascade(U, s, qu, med, K, p_max, n, prev, bed):
     """
     R, P, jdepth, failed = s.R, s.P, s.jdepth, qu.failed
     buckets, inv_w = med.buckets, med.inv_w
-    layered = is_layered(bed)
     depth = jdepth[n]
     released = 0.0  # sum_B j_n x_n (times k0 gives the released force); layered: sum_B k_n x_n
     unreset_depth_sum = med.depth_sum
     lo, hi = 0, 0  # the layers that hold springs: the failures' sums run over these alone
-    if layered:
+    if bed is not None:  # numba prunes every such branch where bed is None: the uniform medium compiles as before
         lo = bed.unreset.shape[0]
         for L in range(bed.unreset.shape[0]):
             bed.unreset[L] = bed.depth_sum[L]
@@ -176,14 +175,14 @@ def fast_cascade(U, s, qu, med, K, p_max, n, prev, bed):
         if P[n] > U + slip:
             break
         queue_pop(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q, n, prev)
-        if layered:
+        if bed is not None:
             released, slip, n_failed = _fail_layered(n, U, R, jdepth, failed, n_failed, released, bed, K, lo, hi)
         else:
             released, unreset_depth_sum, slip, n_failed = _fail(
                 n, U, R, jdepth, failed, n_failed, released, unreset_depth_sum, med.k0, K)
         n, prev = queue_peek(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, qu.q)
     end = U + slip
-    if layered:
+    if bed is not None:
         p_max = _reset_failed_layered(s, failed, n_failed, end, bed, p_max)
     else:
         p_max = _reset_failed(s, failed, n_failed, end, med, p_max)
@@ -262,7 +261,7 @@ def _spanning_avalanche(U, s, qu, med, K, bed):
     (the offset is dropped) and the queue is rebuilt; on a layered bed all join the layer where the
     slip ends.  Returns ``(slip, p_max)``."""
     R, jdepth = s.R, s.jdepth
-    if is_layered(bed):
+    if bed is not None:
         released = fast_force_exact_layered(R, jdepth, bed.layer, bed.k0, U, 0.0)
         slip = released / K
         bed.bstate[B_BASE] += U + slip
@@ -312,7 +311,9 @@ def fast_run(s, qu, med, K, dU, n_steps, rec, budget, bed):
             set and the record buffers are full.
         budget: work allowed in this call, in spring resets (``EVENT_WORK`` more per failure step); the
             run stops early, before a failure step, once that much is done (``inf``: no limit).
-        bed: the layered bed (``bed.BedArrays``; one layer or empty arrays: the uniform medium of ``med``).
+        bed: the layered bed (``bed.BedArrays`` of two layers or more), or ``None`` for the uniform medium of
+            ``med``: numba then prunes every layered branch, so the uniform medium compiles and runs as it did
+            before beds existed.
             On a layered bed ``k_t`` changes at resets, so ``dU`` is recomputed from ``bed.bstate``'s
             velocity and time step (eqs. 1-2 or 3) at the start and after every change of ``k_t``, and
             the ``dU`` passed is not used.
@@ -328,8 +329,7 @@ def fast_run(s, qu, med, K, dU, n_steps, rec, budget, bed):
     n_springs = R.shape[0]
     cap = rec.step.shape[0]
     k_t = med.k_t
-    layered = is_layered(bed)
-    if layered:
+    if bed is not None:
         k_t = count_depths(bed, jdepth)
         bed.bstate[B_K_T] = k_t
         dU = loading_compression(K, bed.bstate[B_V], bed.bstate[B_DT], k_t, med.exact)
@@ -388,17 +388,18 @@ def fast_run(s, qu, med, K, dU, n_steps, rec, budget, bed):
                 _rebase(R, P, u_anchor)
                 queue_build(P, buckets, qu.head, qu.link, qu.hk, qu.hi, inv_w, 0.0, qu.q)
                 p_max -= u_anchor
-                if layered:
+                if bed is not None:
                     bed.bstate[B_BASE] += u_anchor
                     f_anchor = fast_force_exact_layered(R, jdepth, bed.layer, bed.k0, 0.0, med.ambient_force)
                 else:
                     f_anchor = fast_force_exact(R, jdepth, 0.0, med.k0, med.ambient_force)
                 u_anchor = 0.0
-        if layered and bed.bstate[B_K_T] != k_t:  # springs changed layer: a new slope from here on
-            k_t = bed.bstate[B_K_T]
-            dU = loading_compression(K, bed.bstate[B_V], bed.bstate[B_DT], k_t, med.exact)
-            fstate[F_DU] = dU
-            rise = k_t * dU
+        if bed is not None:
+            if bed.bstate[B_K_T] != k_t:  # springs changed layer: a new slope from here on
+                k_t = bed.bstate[B_K_T]
+                dU = loading_compression(K, bed.bstate[B_V], bed.bstate[B_DT], k_t, med.exact)
+                fstate[F_DU] = dU
+                rise = k_t * dU
         work += n_reset + EVENT_WORK
         add_avalanche(stats, n_reset, slip, K, n_springs)
         add_slip_work(stats, slip, f_anchor, K)

@@ -239,7 +239,7 @@ class _FastEngine(_EngineState):
 
     def run(self, K, dU, n_steps, rec: fast.Recording):
         steps, n_rec, _ = fast.fast_run(self._springs(), self.queue, self.medium[0], K, dU, n_steps, rec, np.inf,
-                                        self.bed)
+                                        self.bed if self.layered else None)
         return steps, n_rec
 
     def _u(self) -> float:
