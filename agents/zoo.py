@@ -19,6 +19,7 @@ from typing import Any
 import yaml
 
 import jam_env
+from jam_env._extras import install_hint
 from jam_env.hyperparams import DEFAULT_ENV_ID, HYPERPARAMS_DIR
 
 #: The PPO file the trainer reads by default.
@@ -55,7 +56,7 @@ def algo_class(algo: str):
     try:
         mod = __import__(module, fromlist=[name])
     except ImportError as err:
-        raise ImportError(f"algorithm {algo!r} needs {module}: pip install 'jam_env[ray]'") from err
+        raise ImportError(f"algorithm {algo!r} needs {module}: {install_hint('ray')}") from err
     return getattr(mod, name)
 
 

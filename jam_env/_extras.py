@@ -1,6 +1,6 @@
 """Optional dependencies: each feature that needs one names the extra that installs it.
 
-``pip install jam_env`` brings only what the environment needs (numpy, numba,
+``pip install .`` in a clone brings only what the environment needs (numpy, numba,
 gymnasium).  The paper reproduction and the analysis (scipy, matplotlib,
 powerlaw, tqdm) are the ``paper`` extra, on-screen rendering (matplotlib) is
 ``render``, the stable-baselines3 adapter and the agents are ``train``.
@@ -40,8 +40,13 @@ def require(extra: str, feature: str, modules: tuple[str, ...] | None = None) ->
     """Raise :class:`MissingExtraError` naming ``extra`` if any of its ``modules`` cannot be imported."""
     missing = [m for m in (modules or EXTRAS[extra]) if _missing(m)]
     if missing:
-        raise MissingExtraError(f"{feature} needs the {extra!r} extra: pip install 'jam_env[{extra}]' "
+        raise MissingExtraError(f"{feature} needs the {extra!r} extra: {install_hint(extra)} "
                                 f"(missing: {', '.join(missing)})", name=missing[0])
+
+
+def install_hint(extra: str) -> str:
+    """How to install ``extra``: jam_env is not on the public index, so from a clone (or its wheel)."""
+    return f"pip install '.[{extra}]' in a clone of jam_env (docs/usage.md)"
 
 
 @contextlib.contextmanager

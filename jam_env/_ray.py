@@ -4,7 +4,7 @@
 ``connect`` first opens a TCP connection to the cluster's GCS port with a short
 timeout, then waits (as briefly) for a gRPC channel to it to become ready, and
 raises ``ConnectionError`` naming the address when nothing, or no gRPC server, answers.
-Ray comes with the optional extra: ``pip install 'jam_env[ray]'``.
+Ray comes with the optional extra: ``pip install '.[ray]'`` in a clone.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ from __future__ import annotations
 import os
 import socket
 from typing import Any
+
+from ._extras import install_hint
 
 #: Seconds to wait for the GCS port of ``--address`` to accept a connection.
 PROBE_TIMEOUT = 3.0
@@ -21,7 +23,7 @@ def import_ray():
     try:
         import ray
     except ImportError as err:
-        raise ImportError("Ray is an optional extra: pip install 'jam_env[ray]'") from err
+        raise ImportError(f"Ray is an optional extra: {install_hint('ray')}") from err
     return ray
 
 

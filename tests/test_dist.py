@@ -220,7 +220,7 @@ def test_core_install_runs_the_env(wheel, tmp_path):
     assert not any(out["importable"].values()), out["importable"]
     assert out["render_modes"] == ["rgb_array", "ansi"]  # and check_env passed in both
     assert out["extra_message"].startswith(
-        "jam_env.paper.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
+        "jam_env.paper.reproduce needs the 'paper' extra: pip install '.[paper]' in a clone of jam_env")
     assert list((tmp_path / "kernel-cache").rglob("*.nbi"))
     script = python.with_name("jam-env")  # the installed command names itself, not `python -m jam_env`
     env = clean_env(tmp_path)

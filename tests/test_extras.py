@@ -81,10 +81,11 @@ def test_env_runs_with_optional_dependencies_blocked():
     lines = dict(line.split(": ", 1) for line in run.stdout.splitlines() if ": " in line)
     assert run.stdout.rstrip().endswith("OK")
     assert lines["reproduce"].startswith(
-        "jam_env.paper.reproduce needs the 'paper' extra: pip install 'jam_env[paper]'")
+        "jam_env.paper.reproduce needs the 'paper' extra: pip install '.[paper]' in a clone of jam_env")
     assert "jam_env.paper.analysis needs the 'paper' extra" in lines["analysis"]
-    assert "jam_env.task.sb3 needs the 'train' extra: pip install 'jam_env[train]'" in lines["sb3"]
-    assert "render_mode='human' needs the 'render' extra: pip install 'jam_env[render]'" in lines["human"]
+    assert "jam_env.task.sb3 needs the 'train' extra: pip install '.[train]' in a clone of jam_env" in lines["sb3"]
+    assert ("render_mode='human' needs the 'render' extra: pip install '.[render]' in a clone of jam_env"
+            in lines["human"])
     assert lines["checked"] == "check_env"
     assert "pygame is not installed" in lines["human via gym.make"]
 
@@ -112,6 +113,6 @@ def test_cli_names_the_missing_extra(tmp_path):
         run = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True, timeout=120,
                              cwd=ROOT)
         assert run.returncode == 1, run.stderr
-        assert f"error: python -m jam_env {argv[0]} needs the 'paper' extra: pip install 'jam_env[paper]'" \
-            in run.stderr
+        hint = "pip install '.[paper]' in a clone of jam_env"
+        assert f"error: python -m jam_env {argv[0]} needs the 'paper' extra: {hint}" in run.stderr
         assert "Traceback" not in run.stderr

@@ -1,4 +1,4 @@
 """The paper's figures and claims (``reproduce``) and the analysis behind them (``analysis``).
 
-Needs the ``paper`` extra: ``pip install 'jam_env[paper]'``.
+Needs the ``paper`` extra: ``pip install '.[paper]'`` in a clone.
 """

@@ -9,7 +9,7 @@ Submodules:
   likelihood ratio against the exponential (Fig. 3a, 3b);
 * ``executors`` - serial, local-process and Dask executors for sweeps.
 
-Needs the ``paper`` extra (scipy, powerlaw, tqdm): ``pip install 'jam_env[paper]'``.
+Needs the ``paper`` extra (scipy, powerlaw, tqdm): ``pip install '.[paper]'`` in a clone.
 """
 
 from ..._extras import needs_extra

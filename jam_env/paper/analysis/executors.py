@@ -6,10 +6,10 @@ with the project:
 
 * ``SerialExecutor`` - in this process (debugging, notebooks);
 * ``ProcessExecutor`` - local worker processes (the default);
-* ``DaskExecutor`` - any Dask cluster (``pip install 'jam_env[dask]'``):
+* ``DaskExecutor`` - any Dask cluster (``pip install '.[dask]'`` in a clone):
   pass a ``distributed.Client`` or a scheduler address, e.g. of a cluster
   started by dask-jobqueue, dask-kubernetes or ``dask scheduler``;
-* ``RayExecutor`` - a Ray cluster (``pip install 'jam_env[ray]'``): a local
+* ``RayExecutor`` - a Ray cluster (``pip install '.[ray]'`` in a clone): a local
   instance on loopback, or an existing cluster's ``HOST:PORT``.
 
 Anything with ``map(fn, tasks, desc=...) -> list`` can be passed instead.
@@ -38,6 +38,7 @@ from typing import Any, Protocol
 
 from tqdm.auto import tqdm
 
+from ..._extras import install_hint
 from ..._workers import end_pool as _end
 from ..._workers import sigint_deferred as _sigint_deferred
 from ..._workers import worker_init as _worker_init
@@ -137,7 +138,7 @@ class DaskExecutor:
         try:
             import distributed
         except ImportError as err:  # pragma: no cover - depends on the optional extra
-            raise ImportError("the Dask executor needs the optional extra: pip install 'jam_env[dask]'") from err
+            raise ImportError(f"the Dask executor needs the optional extra: {install_hint('dask')}") from err
         self._own = None
         if client is None:
             # Its workers' and scheduler's own logs below CRITICAL stay quiet: a task's error reaches the
