@@ -105,7 +105,8 @@ def test_bad_arguments_are_one_line_and_exit_2_before_any_work(tool, argv, tmp_p
     """``--seed -1`` gave a ValueError traceback in train_ppo and the oracle; ``--env-kwarg burn_in=1e6``
     with ``--timesteps 10`` ran for minutes; ``--env-kwarg noequals`` exited 1 without the ``error:`` line."""
     out = tmp_path / "run"
-    extra = ["--out", str(out)] if tool in ("train_ppo", "train_rllib") else []
+    # An explicit --out for the tools that write one: the default (runs/...) may hold an earlier run's results.
+    extra = ["--out", str(out)] if tool in ("train_ppo", "train_rllib", "main", "study", "media") else []
     with pytest.raises(SystemExit) as exc:
         _tool(tool)([*argv, *extra, *(["--timesteps", "10"] if tool == "train_ppo" else [])])
     assert exc.value.code == 2
