@@ -227,11 +227,12 @@ def test_a_version_2_state_loads_as_a_uniform_bed():
 
 
 @pytest.mark.parametrize("layers, match", [
-    ([(0.0, 2.0)], r"start\[0\] must be a finite number of cells in \(0"),
+    ([(0.0, 2.0)], r"layers: start\[0\] must be a finite real number in \(0, 1e\+12\]"),
+    ([("5", 2.0)], r"layers: start\[0\] must be a finite real number in \(0, 1e\+12\]; got '5' of type str"),
     ([(-1.0, 2.0)], r"start\[0\]"),
     ([(5.0, 2.0), (5.0, 3.0)], "strictly increasing"),
     ([(5.0, 2.0), (4.0, 3.0)], "strictly increasing"),
-    ([(5.0, 0.0)], r"k0\[0\] must be a finite real number in \(0"),
+    ([(5.0, 0.0)], r"layers: k0\[0\] must be a finite real number in \(0, 1e\+15\]"),
     ([(5.0, -1.0)], r"k0\[0\]"),
     ([(5.0, float("nan"))], r"k0\[0\]"),
     ([(float("inf"), 1.0)], r"start\[0\]"),
@@ -285,3 +286,14 @@ def test_random_beds_agree_and_their_states_load(scene, seed):
     fast, ref = sims["fast"], sims["reference"]
     assert fast.position == pytest.approx(ref.position, rel=1e-8)
     np.testing.assert_array_equal(fast.spring_layers(), ref.spring_layers())
+
+
+def test_controls_that_a_layer_cannot_take_are_refused_before_anything_changes():
+    """The compression per step must not underflow in any layer: a ``dt`` the scene takes but the stiffest layer
+    does not is refused by name, and the controls stay as they were."""
+    sim = Simulator(SMALL, layers=[(1.0, 1e15)])
+    sim.advance(10, dt=1e-280)  # dU 3e-280 in the scene, 5e-296 in the layer
+    with pytest.raises(InvalidArgumentError, match=r"layers: k0\[0\]=1000000000000000.0 does not fit the scene: "
+                                                   r"the compression per step"):
+        sim.set_controls(dt=1e-295)  # the scene's 3e-295 would pass
+    assert sim.dt == 1e-280

@@ -18,8 +18,6 @@ the collective stiffness from the exact per-layer depth sums.
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 from collections import namedtuple
 from typing import Any
 
@@ -27,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import InvalidArgumentError
+from ..validation import check_real
 from .jit import INLINE_KERNEL, KERNEL
 from .params import DragParams
 
@@ -51,8 +50,8 @@ LAYER_ARRAYS = ("layer_start", "layer_k0")
 #: ``theta_low[L]``, ``theta_span[L]`` (the failure-compression window ``(g0-f0)/k0``, ``(g1-g0)/k0``)
 #: per layer; the state ``layer[n]`` of every spring and ``bstate`` (``B_*``); scratch ``depth_sum[L]``
 #: (sum of ``j`` over the springs in layer ``L``, exact) and ``unreset[L]`` (the same over the springs
-#: not yet reset in a cascade).  A bed of one layer is the paper's uniform medium, and the engines run
-#: their uniform code on it, bit for bit; empty arrays stand for it too.
+#: not yet reset in a cascade).  A bed of one layer is the paper's uniform medium: the reference engine runs its
+#: uniform arithmetic on it, bit for bit, and the fast engine is given ``None`` for it instead (``fast_run``).
 BedArrays = namedtuple("BedArrays", "start k0 theta_low theta_span layer bstate depth_sum unreset")
 
 
@@ -73,22 +72,20 @@ class LayeredBed:
     k0: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        start, k0 = _real_tuple("start", self.start), _real_tuple("k0", self.k0)
+        start = tuple(check_real(f"layers: start[{i}]", x, 0.0, MAX_START, low_open=True)
+                      for i, x in enumerate(_sequence("start", self.start)))
+        k0 = tuple(check_real(f"layers: k0[{i}]", k, 0.0, 1e15, low_open=True)
+                   for i, k in enumerate(_sequence("k0", self.k0)))
         if len(start) != len(k0):
             raise InvalidArgumentError(f"layers: start and k0 must have the same length; got {len(start)} and "
                                        f"{len(k0)}")
         if len(start) > MAX_LAYERS - 1:
             raise InvalidArgumentError(f"layers: at most {MAX_LAYERS - 1} layers after the scene's own; got "
                                        f"{len(start)}")
-        for i, (x, k) in enumerate(zip(start, k0)):
-            if not (math.isfinite(x) and 0.0 < x <= MAX_START):
-                raise InvalidArgumentError(f"layers: start[{i}] must be a finite number of cells in (0, {MAX_START:g}];"
-                                           f" got {x!r}")
-            if i and not x > start[i - 1]:
+        for i in range(1, len(start)):
+            if not start[i] > start[i - 1]:
                 raise InvalidArgumentError(f"layers: start must be strictly increasing (every layer has a length "
-                                           f"> 0); got start[{i - 1}]={start[i - 1]!r}, start[{i}]={x!r}")
-            if not (math.isfinite(k) and 0.0 < k <= 1e15):
-                raise InvalidArgumentError(f"layers: k0[{i}] must be a finite real number in (0, 1e+15]; got {k!r}")
+                                           f"> 0); got start[{i - 1}]={start[i - 1]!r}, start[{i}]={start[i]!r}")
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "k0", k0)
 
@@ -129,12 +126,13 @@ class LayeredBed:
         """``k0`` of every layer, the scene's first."""
         return np.array((params.k0, *self.k0), dtype=np.float64)
 
-    def check_scene(self, params: DragParams) -> None:
-        """``InvalidArgumentError`` unless every layer's scales are in range for the scene (as ``DragParams``
-        checks its own ``k0``)."""
+    def check_scene(self, params: DragParams, K: float | None = None, v: float | None = None,
+                    dt: float | None = None) -> None:
+        """``InvalidArgumentError`` unless every layer's scales are in range for the scene at the controls
+        ``K``, ``v``, ``dt`` (default: the scene's), as ``DragParams.check_derived`` checks the scene's own ``k0``."""
         for i, k in enumerate(self.k0):
             try:
-                params.replace(k0=k)
+                params.replace(k0=k).check_derived(K, v, dt)
             except InvalidArgumentError as err:
                 raise InvalidArgumentError(f"layers: k0[{i}]={k!r} does not fit the scene: {err}") from None
 
@@ -147,28 +145,25 @@ class LayeredBed:
         return np.array((-np.inf, *self.start), dtype=np.float64)
 
 
-def _real_tuple(name: str, values: Any) -> tuple[float, ...]:
+def _sequence(name: str, values: Any) -> Any:
     if isinstance(values, (str, bytes)) or not hasattr(values, "__len__"):
         raise InvalidArgumentError(f"layers: {name} must be a sequence of real numbers; got {values!r}")
-    out = []
-    for i, x in enumerate(values):
-        if isinstance(x, bool) or not isinstance(x, numbers.Real):
-            raise InvalidArgumentError(f"layers: {name}[{i}] must be a real number; got {x!r}")
-        try:
-            out.append(float(x))
-        except OverflowError:
-            raise InvalidArgumentError(f"layers: {name}[{i}] must be a finite real number; got {x!r}") from None
-    return tuple(out)
+    return values
 
 
-def bed_arrays(params: DragParams, bed: LayeredBed, n_springs: int) -> BedArrays:
-    """Fresh kernel arrays of ``bed`` for a scene of ``n_springs`` springs, every spring in the scene's layer."""
+def bed_arrays(params: DragParams, bed: LayeredBed) -> BedArrays:
+    """Fresh kernel arrays of ``bed`` for the scene ``params``: every spring in the scene's layer, so the
+    depth sums and ``k_t`` are the scene's."""
     k0 = bed.layer_k0(params)
-    return BedArrays(start=bed.starts_array(), k0=k0,
-                     theta_low=np.array([(params.g0 - params.f0) / k for k in k0]),
-                     theta_span=np.array([(params.g1 - params.g0) / k for k in k0]),
-                     layer=np.zeros(n_springs, dtype=np.int64), bstate=np.zeros(BSTATE_LEN),
-                     depth_sum=np.zeros(k0.shape[0], dtype=np.int64), unreset=np.zeros(k0.shape[0], dtype=np.int64))
+    arrays = BedArrays(start=bed.starts_array(), k0=k0,
+                       theta_low=np.array([(params.g0 - params.f0) / k for k in k0]),
+                       theta_span=np.array([(params.g1 - params.g0) / k for k in k0]),
+                       layer=np.zeros(params.n_springs, dtype=np.int64), bstate=np.zeros(BSTATE_LEN),
+                       depth_sum=np.zeros(k0.shape[0], dtype=np.int64),
+                       unreset=np.zeros(k0.shape[0], dtype=np.int64))
+    arrays.depth_sum[0] = params.depth_sum
+    arrays.bstate[B_K_T] = params.k_t
+    return arrays
 
 
 def queue_window(params: DragParams, bed: LayeredBed) -> tuple[float, float]:

@@ -155,8 +155,6 @@ def reference_run(s, med, K, dU, n_steps, rec, bed):
     k_t = med.k_t
     if layered:
         k_t = count_depths(bed, s.jdepth)
-    else:
-        bed.depth_sum[0] = med.depth_sum
     while done < n_steps:
         if rec.record and n_rec == cap:
             break

@@ -26,6 +26,7 @@ from .bed import (
     B_V,
     BSTATE_LEN,
     LAYER_ARRAYS,
+    BedArrays,
     LayeredBed,
     bed_arrays,
     layer_at,
@@ -105,18 +106,21 @@ class _EngineState:
         self.params, self.key, self.jdepth, self.layers = params, key, jdepth, layers
         self.layered = layers.n_layers > 1
         self.medium = medium_record(params, queue_window=queue_window(params, layers) if self.layered else None)
-        self.bed = bed_arrays(params, layers, params.n_springs)
-        self.bed.bstate[B_K_T] = params.k_t
-        self.bed.depth_sum[0] = params.depth_sum
+        self.bed = bed_arrays(params, layers)
         self._allocate(params.n_springs)
 
     def _allocate(self, n: int) -> None:
         raise NotImplementedError
 
-    def __getattr__(self, name: str):  # the bed's saved arrays, read and written by name as the engine's own
-        if name in _EngineState.bed_specs:
-            return getattr(self.__dict__["bed"], name)
-        raise AttributeError(name)
+    @property
+    def layer(self) -> np.ndarray:
+        """Every spring's layer (saved, ``bed_specs``)."""
+        return self.bed.layer
+
+    @property
+    def bstate(self) -> np.ndarray:
+        """The bed's ``B_*`` slots (saved, ``bed_specs``)."""
+        return self.bed.bstate
 
     def spring_k0(self) -> np.ndarray:
         """``k0`` of every spring's layer."""
@@ -268,18 +272,18 @@ class _FastEngine(_EngineState):
     def check(self) -> None:
         self.check_bed()
         validate_fast_state(self.params, self.key, self.jdepth, self.R, self.theta, self.P, self.rcount,
-                            self.fstate, self.istate, self if self.layered else None)
+                            self.fstate, self.istate, self.bed if self.layered else None)
 
 
 def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, R: np.ndarray,
                         theta: np.ndarray, P: np.ndarray, rcount: np.ndarray, fstate: np.ndarray,
-                        istate: np.ndarray, layered: _EngineState | None = None) -> None:
+                        istate: np.ndarray, bed: BedArrays | None = None) -> None:
     """Raise ``ValueError`` unless the fast engine's state arrays are one consistent state.
 
     Checks finiteness, thresholds against the counter draws for ``key`` and the reset counts,
     ``P = R + theta``, no spring at or past its threshold, ``P_max`` and the kept force.  On
     success the scratch queue is marked for a rebuild (``istate[I_QUEUE_READY] = 0``).  On a
-    layered bed (``layered``: the engine state whose ``bed`` holds the layers) each spring's window,
+    layered bed (``bed``: its kernel arrays) each spring's window,
     draws and stiffness are its layer's, and its layer is the one at its last reset's position.
     """
     n = params.n_springs
@@ -290,10 +294,9 @@ def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, 
         raise ValueError("state: reset and step counters must be non-negative")
     if istate[fast.I_LOAD_STEPS] < 0 or fstate[fast.F_DU] < 0:
         raise ValueError("state: loading counters must be non-negative")
-    if layered is None:
+    if bed is None:
         low, span, k_t = np.full(n, params.theta_low), np.full(n, params.theta_span), params.k_t
     else:
-        bed = layered.bed
         low, span, k_t = bed.theta_low[bed.layer], bed.theta_span[bed.layer], float(bed.bstate[B_K_T])
     hi = low + span
     if np.any(theta < low) or np.any(theta > hi):
@@ -315,8 +318,7 @@ def validate_fast_state(params: DragParams, key: np.uint64, jdepth: np.ndarray, 
         raise ValueError("state: P must equal R + theta for every spring")
     if fstate[fast.F_P_MAX] < np.max(P):
         raise ValueError("state: fstate P_max must bound every P")
-    if layered is not None:
-        bed = layered.bed
+    if bed is not None:
         joined = np.array([layer_at.py_func(bed.start, bed.bstate[B_BASE] + r) for r in R], dtype=np.int64)
         if np.any(joined != bed.layer):
             raise ValueError("state: layer must be, for every spring, the layer at its last reset's position "
@@ -511,11 +513,7 @@ class Simulator:
             dt = check_real("dt", dt, 0.0, 1e15, low_open=True)
         controls = (self.K if K is None else K, self.v if v is None else v, self.dt if dt is None else dt)
         self.params.check_derived(*controls)
-        for i, k0 in enumerate(self.layers.k0):  # every layer's scales at these controls
-            try:
-                self.params.replace(k0=k0).check_derived(*controls)
-            except InvalidArgumentError as err:
-                raise InvalidArgumentError(f"layers: k0[{i}]={k0!r}: {err}") from None
+        self.layers.check_scene(self.params, *controls)  # every layer's scales at these controls
         self.K = self.K if K is None else K
         self.v = self.v if v is None else v
         self.dt = self.dt if dt is None else dt
