@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 import jam_env
+from jam_env.task.config import action_controls
 
 from .aggregate import ci_text, interval_kind, paired_share, stratified_mean_ci
 from .baselines import (
@@ -281,8 +282,8 @@ def _setting(r: dict[str, Any], results: dict[str, Any] | None = None) -> str:
         control = (results or {}).get("control")
         K_range = (results or {}).get("K_range")
         if control in ("stiffness", "both") and K_range is not None and setting["action"]:
-            (K_min, K_max), a = K_range, float(np.clip(setting["action"][0], -1.0, 1.0))
-            K = K_min * (K_max / K_min) ** ((a + 1.0) / 2.0)
+            K, _ = action_controls(task_config({"control": control, "K_range": tuple(K_range)}),
+                                   *setting["action"][:2])  # the env's own mapping
             return f"a={setting['action']}, K = {K:,.0f}" if K >= 100 else f"a={setting['action']}, K = {K:.3g}"
         return f"a={setting['action']}"
     if "horizon" in setting:
@@ -309,9 +310,9 @@ def share_text(share: dict[str, Any]) -> str:
     return ci_text(share["point"], *share["ci95"], ".2f")
 
 
-def terminated_text(metric: dict[str, Any]) -> str:
+def terminated_text(fraction: float | None) -> str:
     """The share of episodes that terminated (the cylinder left the workspace), in percent."""
-    return "-" if metric["mean"] is None else f"{100 * metric['mean']:.3g}%"
+    return "-" if fraction is None or not np.isfinite(fraction) else f"{100 * fraction:.3g}%"
 
 
 def K_error(results: dict[str, Any], name: str) -> float | None:
@@ -359,7 +360,7 @@ def markdown_table(results: dict[str, Any]) -> str:
             lines.append(f"| {label} | {_fmt(r['returns'], '.1f', True)} | {'-' if err is None else f'{err:.2f}'} | "
                          f"{_fmt(r['work_per_distance'], '.4f')} | {_fmt(r['spanning_per_distance'], '.0f')} | "
                          f"{_fmt(r['slip_per_spanning'], '.2f')} | {_fmt(r['cylinder_range'], '.1f')} | "
-                         f"{terminated_text(r['terminated'])} | {_setting(r, results)} |")
+                         f"{terminated_text(r['terminated']['mean'])} | {_setting(r, results)} |")
         else:
             lines.append(f"| {label} | {_fmt(r['returns'], '.1f', True)} | {_fmt(r['relative_advance'], '.0f')} | "
                          f"{_fmt(r['work_per_distance'], '.4f', True)} | {_fmt(r['spanning_per_distance'], '.1f')} | "

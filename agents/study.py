@@ -62,6 +62,7 @@ from .evaluate import (
     evaluation_media,
     oracle_settings,
     summarise,
+    terminated_text,
     tune_baselines,
 )
 from .media import COUNT_MAX, K_grid_size, constant_table_cost, decision_seconds
@@ -253,11 +254,6 @@ def _num(x: Any, spec: str) -> str:
     return "-" if x is None or not np.isfinite(x) else f"{x:{spec}}"
 
 
-def _percent(fraction: Any) -> str:
-    """A fraction of episodes as a percentage (``terminated``)."""
-    return "-" if fraction is None or not np.isfinite(fraction) else f"{100 * fraction:.1f}%"
-
-
 def _ci(m: dict[str, Any], spec: str) -> str:
     return f"{_num(m['mean'], spec)} [{_num(m['ci95'][0], spec)}, {_num(m['ci95'][1], spec)}]"
 
@@ -280,14 +276,14 @@ def markdown(report: dict[str, Any]) -> str:
                      f"{iq['ci95'][1]:.1f}] | {_num(get['work_per_distance'], '.4f')} | "
                      f"{_num(get['spanning_per_distance'], '.0f')} | {_num(get['slip_per_spanning'], '.2f')} | "
                      f"{_num(get['relative_advance'], '.0f')} | {_num(get['cylinder_range'], '.1f')} | "
-                     f"{_percent(get['terminated'])} |")
+                     f"{terminated_text(get['terminated'])} |")
         for name, c in ctrl.items():
             label = name if c["episodes"] == st["episodes"] else f"{name} ({c['episodes']} episodes)"
             lines.append(f"| {label} | {_ci(c['returns'], '.1f')} | {_num(c['work_per_distance']['mean'], '.4f')} | "
                          f"{_num(c['spanning_per_distance']['mean'], '.0f')} | "
                          f"{_num(c['slip_per_spanning']['mean'], '.2f')} | "
                          f"{_num(c['relative_advance']['mean'], '.0f')} | "
-                         f"{_num(c['cylinder_range']['mean'], '.1f')} | {_percent(c['terminated']['mean'])} |")
+                         f"{_num(c['cylinder_range']['mean'], '.1f')} | {terminated_text(c['terminated']['mean'])} |")
         lines += ["", "Per seed (held-out mean return): " + ", ".join(
             f"seed {s['seed']}: {s['returns']['mean']:.1f}" for s in r["per_seed"]) + "."]
         share = r.get("ppo_share_of_gap")

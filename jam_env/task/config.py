@@ -436,9 +436,14 @@ def control_bounds(config: TaskConfig) -> tuple[float, float, float, float]:
     return K_lo, K_hi, v_lo, v_hi
 
 
+def action_controls(config: TaskConfig, a0: float, a1: float = 0.0) -> tuple[float, float]:
+    """``(K, v)`` that the action ``(a0, a1)`` sets: ``decision.controls_from_action``'s own, run as Python."""
+    return controls_from_action.py_func(config.task_record().view(np.recarray)[0], float(a0), float(a1))
+
+
 def start_controls(config: TaskConfig) -> tuple[float, float]:
-    """``(K, v)`` of the start action (burn-in and history fill): ``decision.controls_from_action``'s own."""
-    return controls_from_action.py_func(config.task_record().view(np.recarray)[0], *config.start_action)
+    """``(K, v)`` of the start action (burn-in and history fill)."""
+    return action_controls(config, *config.start_action)
 
 
 def loading_per_decision(config: TaskConfig, params: DragParams, K: float, v: float) -> float:
